@@ -1,0 +1,234 @@
+"""The store's tables as CSV files for analysis: one file per table, its header row always written.
+
+| file | one row per | columns |
+|---|---|---|
+| sessions.csv | session | `SESSION_COLUMNS` (`meta` as JSON) |
+| episodes.csv | episode | `EPISODE_COLUMNS` (`episode` is the index within the session) |
+| steps.csv | step row | `STEP_COLUMNS`, flattened from the row's JSON |
+| decisions.csv | observe/classify decision | `DECISION_COLUMNS` |
+| passive_trials.csv | passive trial | `TRIAL_COLUMNS` |
+
+Lists (`visible`, `active`, the cues) are space-separated; booleans are `true`/`false`; None is empty;
+times are ISO 8601 in UTC. Rows come in session order (oldest first), then episode index, then k.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections.abc import Iterable, Sequence
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Select, select
+from sqlalchemy.orm import Session
+
+from app.store.models import DecisionRow, EpisodeRow, PassiveTrialRow, SessionRow, StepRow
+
+SESSION_COLUMNS = ("id", "kind", "label", "created_at", "finished_at", "study_id", "participant_id", "meta")
+EPISODE_COLUMNS = (
+    "session_id",
+    "episode",
+    "scenario_id",
+    "condition",
+    "seed",
+    "agent_name",
+    "steps",
+    "end_reason",
+    "created_at",
+)
+STEP_COLUMNS = (
+    "session_id",
+    "episode",
+    "k",
+    "t_s",
+    "x_m",
+    "y_m",
+    "theta_rad",
+    "odom_x_m",
+    "odom_y_m",
+    "odom_theta_rad",
+    "v_mps",
+    "w_radps",
+    "v_applied_mps",
+    "w_applied_radps",
+    "clipped",
+    "test_kind",
+    "test_target",
+    "test_feature",
+    "test_label",
+    "mode",
+    "J",
+    "B",
+    "visible",
+    "active",
+    "contact",
+)
+DECISION_COLUMNS = (
+    "session_id",
+    "episode",
+    "k",
+    "kind",
+    "target",
+    "accepted",
+    "code",
+    "feature",
+    "value",
+    "label",
+    "correct",
+    "info_bits",
+)
+TRIAL_COLUMNS = (
+    "id",
+    "session_id",
+    "phase",
+    "block",
+    "trial",
+    "left_cues",
+    "right_cues",
+    "correct_side",
+    "response",
+    "rt_ms",
+    "deadline_ms",
+    "timed_out",
+    "feedback",
+    "created_at",
+)
+_YIELD_PER = 2000
+
+
+def _cell(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, datetime):
+        return value.isoformat()
+    if isinstance(value, list | tuple):
+        return " ".join(str(_cell(v)) for v in value)
+    return value
+
+
+def _pose(value: Any) -> list[Any]:
+    return list(value)[:3] if isinstance(value, list) and len(value) >= 3 else [None, None, None]
+
+
+def _step_cells(session_id: str, episode: int, text: str) -> list[Any]:
+    row = json.loads(text)
+    action = row.get("action") or {}
+    test = row.get("test") or {}
+    return [
+        session_id,
+        episode,
+        row.get("k"),
+        row.get("t_s"),
+        *_pose(row.get("pose")),
+        *_pose(row.get("odometry")),
+        action.get("v_mps"),
+        action.get("w_radps"),
+        action.get("v_applied_mps"),
+        action.get("w_applied_radps"),
+        action.get("clipped"),
+        test.get("kind"),
+        test.get("target"),
+        test.get("feature"),
+        test.get("label"),
+        row.get("mode"),
+        row.get("J"),
+        row.get("B"),
+        row.get("visible"),
+        row.get("active"),
+        row.get("contact"),
+    ]
+
+
+def _write(path: Path, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> Path:
+    with open(path, "w", encoding="utf-8", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow([_cell(v) for v in row])
+    return path
+
+
+def _in_sessions(stmt: Select[Any], column: Any, session_ids: Sequence[str] | None) -> Select[Any]:
+    return stmt if session_ids is None else stmt.where(column.in_(list(session_ids)))
+
+
+def write_tables(s: Session, directory: Path, session_ids: Sequence[str] | None) -> list[Path]:
+    session_order = (SessionRow.created_at, SessionRow.id)
+    episode_order = (*session_order, EpisodeRow.index)
+
+    sessions = _in_sessions(select(SessionRow).order_by(*session_order), SessionRow.id, session_ids)
+    episodes = _in_sessions(
+        select(EpisodeRow).join(SessionRow, EpisodeRow.session_id == SessionRow.id).order_by(*episode_order),
+        EpisodeRow.session_id,
+        session_ids,
+    )
+    steps = _in_sessions(
+        select(EpisodeRow.session_id, EpisodeRow.index, StepRow.row)
+        .join(EpisodeRow, StepRow.episode_id == EpisodeRow.id)
+        .join(SessionRow, EpisodeRow.session_id == SessionRow.id)
+        .order_by(*episode_order, StepRow.k),
+        EpisodeRow.session_id,
+        session_ids,
+    )
+    decisions = _in_sessions(
+        select(EpisodeRow.session_id, EpisodeRow.index, DecisionRow)
+        .join(EpisodeRow, DecisionRow.episode_id == EpisodeRow.id)
+        .join(SessionRow, EpisodeRow.session_id == SessionRow.id)
+        .order_by(*episode_order, DecisionRow.k),
+        EpisodeRow.session_id,
+        session_ids,
+    )
+    trials = _in_sessions(
+        select(PassiveTrialRow)
+        .join(SessionRow, PassiveTrialRow.session_id == SessionRow.id)
+        .order_by(*session_order, PassiveTrialRow.block, PassiveTrialRow.trial, PassiveTrialRow.created_at),
+        PassiveTrialRow.session_id,
+        session_ids,
+    )
+
+    def stream(stmt: Select[Any]) -> Any:
+        return s.execute(stmt.execution_options(yield_per=_YIELD_PER))
+
+    def attrs(obj: Any, names: Sequence[str]) -> list[Any]:
+        return [getattr(obj, name) for name in names]
+
+    return [
+        _write(
+            directory / "sessions.csv",
+            SESSION_COLUMNS,
+            (
+                [*attrs(r, SESSION_COLUMNS[:-1]), json.dumps(r.meta, separators=(",", ":"))]
+                for r in s.scalars(sessions)
+            ),
+        ),
+        _write(
+            directory / "episodes.csv",
+            EPISODE_COLUMNS,
+            (
+                [e.session_id, e.index, *attrs(e, EPISODE_COLUMNS[2:])]
+                for e in s.scalars(episodes.execution_options(yield_per=_YIELD_PER))
+            ),
+        ),
+        _write(
+            directory / "steps.csv",
+            STEP_COLUMNS,
+            (_step_cells(session_id, index, text) for session_id, index, text in stream(steps)),
+        ),
+        _write(
+            directory / "decisions.csv",
+            DECISION_COLUMNS,
+            (
+                [session_id, index, *attrs(d, DECISION_COLUMNS[2:])]
+                for session_id, index, d in stream(decisions)
+            ),
+        ),
+        _write(
+            directory / "passive_trials.csv",
+            TRIAL_COLUMNS,
+            (attrs(t, TRIAL_COLUMNS) for t in s.scalars(trials.execution_options(yield_per=_YIELD_PER))),
+        ),
+    ]

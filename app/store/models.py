@@ -1,0 +1,223 @@
+"""The store's tables as SQLAlchemy 2 declarative models; the schema itself is made by the migrations.
+
+| table | one row per | notes |
+|---|---|---|
+| studies | study | `protocol` is JSON text |
+| participants | person enrolled in a study | `external_pid`: what a recruitment service passes |
+| sessions | watch run, import, batch run or participant visit | `kind` is one of `SESSION_KINDS` |
+| episodes | episode of a session | `index` orders them (0-based, unique per session) |
+| step_rows | step row of an episode's log | `row` is the exact JSON Lines text |
+| decisions | step row whose `outcome` is not None | derived from the step row |
+| passive_trials | passive-task trial | `id` is the client's idempotency key |
+| app_config | setting | e.g. the experimenter token's hash |
+
+Datetimes are timezone-aware UTC in Python on every backend; JSON columns are TEXT holding compact JSON.
+`app/store/migrations/versions/` must describe exactly these models (a test compares them).
+"""
+
+from __future__ import annotations
+
+import json
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import (
+    BigInteger,
+    Boolean,
+    CheckConstraint,
+    DateTime,
+    Double,
+    ForeignKey,
+    ForeignKeyConstraint,
+    Index,
+    Integer,
+    MetaData,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.engine import Dialect
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+from sqlalchemy.types import TypeDecorator
+
+SESSION_KINDS = ("watch", "import", "run", "participant")
+DECISION_KINDS = ("observe", "classify")
+SIDES = ("left", "right")
+
+# Named constraints, so that a later migration can drop or alter them on every backend.
+NAMING_CONVENTION = {
+    "ix": "ix_%(column_0_label)s",
+    "uq": "uq_%(table_name)s_%(column_0_N_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_N_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC)
+
+
+class UtcDateTime(TypeDecorator[datetime]):
+    """An aware UTC datetime on every backend (SQLite keeps naive text; naive input is taken as UTC)."""
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is None:
+            return None
+        value = value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
+        return value if dialect.name == "postgresql" else value.replace(tzinfo=None)
+
+    def process_result_value(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is None:
+            return None
+        return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
+
+
+class JsonText(TypeDecorator[Any]):
+    """A JSON value kept as compact TEXT (the same bytes on SQLite and PostgreSQL)."""
+
+    impl = Text
+    cache_ok = True
+
+    def process_bind_param(self, value: Any, dialect: Dialect) -> str | None:
+        return None if value is None else json.dumps(value, separators=(",", ":"), allow_nan=False)
+
+    def process_result_value(self, value: str | None, dialect: Dialect) -> Any:
+        return None if value is None else json.loads(value)
+
+
+def _in(column: str, values: tuple[str, ...]) -> str:
+    return f"{column} IN ({', '.join(repr(v) for v in values)})"
+
+
+class Base(DeclarativeBase):
+    metadata = MetaData(naming_convention=NAMING_CONVENTION)
+
+
+class StudyRow(Base):
+    __tablename__ = "studies"
+
+    id: Mapped[str] = mapped_column(String, primary_key=True)
+    name: Mapped[str] = mapped_column(Text)
+    protocol: Mapped[Any] = mapped_column(JsonText, nullable=False)
+    is_open: Mapped[bool] = mapped_column(Boolean)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)
+
+
+class ParticipantRow(Base):
+    __tablename__ = "participants"
+    __table_args__ = (Index("ix_participants_study_id_external_pid", "study_id", "external_pid"),)
+
+    id: Mapped[str] = mapped_column(String, primary_key=True)
+    study_id: Mapped[str] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"))
+    external_pid: Mapped[str | None] = mapped_column(Text)
+    group: Mapped[str | None] = mapped_column(String)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)
+    consented_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
+
+
+class SessionRow(Base):
+    __tablename__ = "sessions"
+    __table_args__ = (
+        CheckConstraint(_in("kind", SESSION_KINDS), name="kind"),
+        # list_sessions: newest first, optionally of one kind or one study
+        Index("ix_sessions_created_at", "created_at"),
+        Index("ix_sessions_kind_created_at", "kind", "created_at"),
+        Index("ix_sessions_study_id_created_at", "study_id", "created_at"),
+        Index("ix_sessions_participant_id", "participant_id"),
+    )
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    kind: Mapped[str] = mapped_column(String(16))
+    label: Mapped[str] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)
+    finished_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
+    meta: Mapped[Any] = mapped_column(JsonText, nullable=False)
+    study_id: Mapped[str | None] = mapped_column(ForeignKey("studies.id"))
+    participant_id: Mapped[str | None] = mapped_column(ForeignKey("participants.id"))
+
+
+class EpisodeRow(Base):
+    __tablename__ = "episodes"
+    __table_args__ = (UniqueConstraint("session_id", "index"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    session_id: Mapped[str] = mapped_column(ForeignKey("sessions.id", ondelete="CASCADE"))
+    index: Mapped[int] = mapped_column(Integer)
+    scenario_id: Mapped[str] = mapped_column(String)
+    condition: Mapped[str] = mapped_column(String)
+    seed: Mapped[int] = mapped_column(BigInteger)
+    agent_name: Mapped[str] = mapped_column(String)
+    header_row: Mapped[str] = mapped_column(Text)  # the header's exact text: its JSON and its bytes
+    end_reason: Mapped[str | None] = mapped_column(String)
+    end_row: Mapped[str | None] = mapped_column(Text)
+    steps: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)
+
+
+class StepRow(Base):
+    __tablename__ = "step_rows"
+
+    episode_id: Mapped[int] = mapped_column(ForeignKey("episodes.id", ondelete="CASCADE"), primary_key=True)
+    k: Mapped[int] = mapped_column(Integer, primary_key=True)
+    t_s: Mapped[float] = mapped_column(Double)
+    mode: Mapped[str | None] = mapped_column(String)
+    J: Mapped[int] = mapped_column(Integer)
+    B: Mapped[float] = mapped_column(Double)
+    row: Mapped[str] = mapped_column(Text)
+
+
+class DecisionRow(Base):
+    __tablename__ = "decisions"
+    __table_args__ = (
+        ForeignKeyConstraint(
+            ["episode_id", "k"], ["step_rows.episode_id", "step_rows.k"], ondelete="CASCADE"
+        ),
+        CheckConstraint(_in("kind", DECISION_KINDS), name="kind"),
+    )
+
+    episode_id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    k: Mapped[int] = mapped_column(Integer, primary_key=True)
+    kind: Mapped[str] = mapped_column(String(16))
+    target: Mapped[str] = mapped_column(String)
+    accepted: Mapped[bool] = mapped_column(Boolean)
+    code: Mapped[str | None] = mapped_column(String)
+    feature: Mapped[str | None] = mapped_column(String)
+    value: Mapped[str | None] = mapped_column(String)
+    label: Mapped[str | None] = mapped_column(String)
+    correct: Mapped[bool | None] = mapped_column(Boolean)
+    info_bits: Mapped[float] = mapped_column(Double)
+
+
+class PassiveTrialRow(Base):
+    __tablename__ = "passive_trials"
+    __table_args__ = (
+        CheckConstraint(_in("correct_side", SIDES), name="correct_side"),
+        CheckConstraint(f"response IS NULL OR {_in('response', SIDES)}", name="response"),
+        Index("ix_passive_trials_session_id_block_trial", "session_id", "block", "trial"),
+    )
+
+    id: Mapped[str] = mapped_column(String(128), primary_key=True)
+    session_id: Mapped[str] = mapped_column(ForeignKey("sessions.id", ondelete="CASCADE"))
+    phase: Mapped[str] = mapped_column(String)
+    block: Mapped[int] = mapped_column(Integer)
+    trial: Mapped[int] = mapped_column(Integer)
+    left_cues: Mapped[Any] = mapped_column(JsonText, nullable=False)
+    right_cues: Mapped[Any] = mapped_column(JsonText, nullable=False)
+    correct_side: Mapped[str] = mapped_column(String(8))
+    response: Mapped[str | None] = mapped_column(String(8))
+    rt_ms: Mapped[float | None] = mapped_column(Double)
+    deadline_ms: Mapped[float | None] = mapped_column(Double)
+    timed_out: Mapped[bool] = mapped_column(Boolean)
+    feedback: Mapped[bool] = mapped_column(Boolean)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)
+
+
+class ConfigRow(Base):
+    __tablename__ = "app_config"
+
+    key: Mapped[str] = mapped_column(String, primary_key=True)
+    value: Mapped[str] = mapped_column(Text)
