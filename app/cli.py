@@ -14,7 +14,7 @@ from importlib import import_module
 
 import sim
 
-COMMANDS = ("run", "scenario", "passive", "bench")
+COMMANDS = ("run", "scenario", "passive", "bench", "serve", "import_cmd", "export_cmd")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -49,46 +50,68 @@ def _ratio(num: float, den: float) -> float | None:
     return num / den if den > 0 else None
 
 
-def metrics_from_log(log: EpisodeLog) -> Metrics:
-    x, y = log.header["start_pose"][0], log.header["start_pose"][1]
-    distance = 0.0
-    classified = correct = features_correct = collisions = refused = 0
-    in_contact = False
-    for row in log.steps:
+class MetricsAccumulator:
+    """The metrics of an episode so far, fed one step row at a time (a live view's counters).
+
+    `metrics_from_log` is this fed with a whole log, so a live view and a log always agree.
+    """
+
+    def __init__(self, header: Mapping[str, Any]) -> None:
+        self.n_targets = int(header["scenario"]["n_targets"])
+        self._x, self._y = header["start_pose"][0], header["start_pose"][1]
+        self.distance_m = 0.0
+        self.classified = self.correct = self.features_correct = self.collisions = self.refused = 0
+        self._in_contact = False
+        self._last: Mapping[str, Any] | None = None
+        self.steps = 0
+
+    def add(self, row: Mapping[str, Any]) -> None:
         px, py = row["pose"][0], row["pose"][1]
-        distance += math.hypot(px - x, py - y)
-        x, y = px, py
-        if row["contact"] and not in_contact:
-            collisions += 1
-        in_contact = row["contact"]
+        self.distance_m += math.hypot(px - self._x, py - self._y)
+        self._x, self._y = px, py
+        if row["contact"] and not self._in_contact:
+            self.collisions += 1
+        self._in_contact = row["contact"]
+        self._last = row
+        self.steps += 1
         out = row["outcome"]
         if out is None:
-            continue
+            return
         if not out["accepted"]:
-            refused += 1
+            self.refused += 1
         elif row["test"]["kind"] == "classify":
-            classified += 1
-            correct += bool(out["correct"])
+            self.classified += 1
+            self.correct += bool(out["correct"])
         elif out["value"] == out["true_value"]:
-            features_correct += 1
-    last = log.steps[-1] if log.steps else None
-    b_bits = float(last["B"]) if last else 0.0
-    j = int(last["J"]) if last else 0
-    return Metrics(
-        n_targets=int(log.header["scenario"]["n_targets"]),
-        D_m=distance,
-        N_v=classified,
-        correct=correct,
-        features_correct=features_correct,
-        B_bits=b_bits,
-        J=j,
-        eta_P=_ratio(1.0, distance),
-        eta_B=_ratio(b_bits, distance),
-        eta_J=_ratio(b_bits, j),
-        eta_v=_ratio(classified, distance),
-        time_s=float(last["t_s"]) if last else 0.0,
-        collisions=collisions,
-        steps=len(log.steps),
-        refused=refused,
-        end_reason=log.end["reason"] if log.end else None,
-    )
+            self.features_correct += 1
+
+    def metrics(self, end_reason: str | None = None) -> Metrics:
+        last = self._last
+        b_bits = float(last["B"]) if last else 0.0
+        j = int(last["J"]) if last else 0
+        distance = self.distance_m
+        return Metrics(
+            n_targets=self.n_targets,
+            D_m=distance,
+            N_v=self.classified,
+            correct=self.correct,
+            features_correct=self.features_correct,
+            B_bits=b_bits,
+            J=j,
+            eta_P=_ratio(1.0, distance),
+            eta_B=_ratio(b_bits, distance),
+            eta_J=_ratio(b_bits, j),
+            eta_v=_ratio(self.classified, distance),
+            time_s=float(last["t_s"]) if last else 0.0,
+            collisions=self.collisions,
+            steps=self.steps,
+            refused=self.refused,
+            end_reason=end_reason,
+        )
+
+
+def metrics_from_log(log: EpisodeLog) -> Metrics:
+    acc = MetricsAccumulator(log.header)
+    for row in log.steps:
+        acc.add(row)
+    return acc.metrics(log.end["reason"] if log.end else None)

@@ -99,6 +99,11 @@ def load_params(strategy_name: str, cls: type[P], path: str | Path) -> P:
         raise ValueError(f"{source}: no such parameter file") from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"{source}: line {exc.lineno}: invalid JSON: {exc.msg}") from None
+    return params_from_document(strategy_name, cls, data, source)
+
+
+def params_from_document(strategy_name: str, cls: type[P], data: Any, source: str = "<params>") -> P:
+    """The parameters in a parsed parameter file (`{"strategy": NAME, "params": {...}}`), checked."""
     if not isinstance(data, dict) or "params" not in data:
         raise ValueError(f'{source}: expected {{"strategy": ..., "params": {{...}}}}')
     if data.get("strategy") != strategy_name:

@@ -89,6 +89,24 @@ def strategy_names() -> list[str]:
     return sorted(REGISTRY)
 
 
+def parse_params(name: str, document: Any, source: str = "<params>") -> Any:
+    """The parameter instance of strategy `name` from a parsed parameter file (an upload, say)."""
+    from strategies.params import params_from_document
+
+    spec = get_spec(name)
+    _, params_cls = spec.load()
+    if params_cls is None:
+        raise ValueError(f"strategy {name!r} takes no parameters")
+    return params_from_document(name, params_cls, document, source)
+
+
+def get_spec(name: str) -> StrategySpec:
+    try:
+        return REGISTRY[name]
+    except KeyError:
+        raise ValueError(f"unknown strategy {name!r}; expected one of {strategy_names()}") from None
+
+
 def make_strategy(
     name: str,
     *,
@@ -98,10 +116,7 @@ def make_strategy(
 ) -> Any:
     from strategies.params import load_params, params_from_dict
 
-    try:
-        spec = REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"unknown strategy {name!r}; expected one of {strategy_names()}") from None
+    spec = get_spec(name)
     cls, params_cls = spec.load()
     if params_cls is None and (params is not None or params_file is not None):
         raise ValueError(f"strategy {name!r} takes no parameters")

@@ -1,0 +1,95 @@
+"""`treasurehunt serve`: the web app (lobby, watch, admin) on uvicorn, with an embedded SQLite store.
+
+Prints the URL to open and, on the first start without `TREASUREHUNT_ADMIN_TOKEN`, the experimenter
+token (once: only its hash is kept). Ctrl-C or SIGTERM stops it cleanly: runs end, rows are committed,
+viser servers stop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "serve",
+        help="start the web app (watch robot strategies live; experimenter pages)",
+        description="Start the web app on uvicorn. Data go to an SQLite database in --data-dir unless "
+        "--database-url (or TREASUREHUNT_DATABASE_URL) names another, e.g. postgresql+psycopg://user@host/db.",
+    )
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    p.add_argument(
+        "--data-dir", default=None, help="where the SQLite database lives (default ./treasurehunt-data)"
+    )
+    p.add_argument(
+        "--database-url", default=None, help="SQLAlchemy URL of the database (overrides --data-dir)"
+    )
+    p.set_defaults(handler=handle)
+
+
+def handle(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from app.store import Store, database_url_for
+    from app.web.auth import ensure_admin_token
+    from app.web.factory import create_app
+    from app.web.settings import Settings
+
+    if not 0 < args.port < 65536:
+        raise ValueError(f"--port must be between 1 and 65535, got {args.port}")
+    overrides = {}
+    if args.data_dir is not None:
+        overrides["data_dir"] = args.data_dir
+    if args.database_url is not None:
+        overrides["database_url"] = args.database_url
+    settings = Settings(**overrides)
+    url = database_url_for(settings.data_dir, settings.database_url)
+    # Open the store once here, so that a bad URL fails before uvicorn starts and a new token is printed.
+    store = Store(url)
+    try:
+        env_token = settings.admin_token.get_secret_value() if settings.admin_token else None
+        _, new_token = ensure_admin_token(store, env_token)
+    finally:
+        store.close()
+    shown = "localhost" if args.host in ("0.0.0.0", "::") else args.host
+    print(f"Treasure Hunt Lab on http://{shown}:{args.port}/  (data: {_safe(url)})")
+    if new_token:
+        print(f"Experimenter token (shown once; keep it): {new_token}")
+    sys.stdout.flush()
+    _Server = _server_class()
+    config = uvicorn.Config(
+        create_app(settings),
+        host=args.host,
+        port=args.port,
+        ws_per_message_deflate=False,  # deflate doubles the viser relay's CPU (DESIGN §6)
+        log_level="warning",
+    )
+    _Server(config).run()
+    print("Treasure Hunt Lab stopped: runs ended, rows committed.")
+    return 0
+
+
+def _server_class():
+    import uvicorn
+
+    class Server(uvicorn.Server):
+        """uvicorn's server, but a SIGINT or SIGTERM that shut it down gracefully ends with exit status 0
+        (uvicorn re-raises the signal after the shutdown, which would report the process as killed)."""
+
+        @contextlib.contextmanager
+        def capture_signals(self):
+            with super().capture_signals():
+                yield
+                self._captured_signals.clear()
+
+    return Server
+
+
+def _safe(url: str) -> str:
+    """The URL without a password."""
+    from sqlalchemy.engine import make_url
+
+    return make_url(url).render_as_string(hide_password=True)

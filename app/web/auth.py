@@ -1,0 +1,80 @@
+"""Who may do what: the experimenter token, and the Origin check on websockets.
+
+The experimenter token guards `/admin` and every data endpoint. It comes from `TREASUREHUNT_ADMIN_TOKEN`,
+or is generated at the first start (printed once by `serve`) and kept only as a SHA-256 hash in the
+store (`app_config.admin_token_sha256`). A request carries it as `Authorization: Bearer TOKEN` or in the
+HttpOnly cookie that `/admin/login` sets. No token → 401, a wrong one → 403.
+
+Neither FastAPI nor viser checks a websocket's `Origin`, so a page on another site could open one with
+the user's cookies: `origin_allowed` refuses an Origin whose host is not this app's (or listed in
+`allowed_origins`). A client without an Origin (not a browser) is let through; its request carries no
+ambient credentials of a victim.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import secrets
+from typing import Annotated
+from urllib.parse import urlsplit
+
+from fastapi import Depends, HTTPException, Request
+from starlette.requests import HTTPConnection
+
+ADMIN_COOKIE = "treasurehunt_admin"
+ADMIN_HASH_KEY = "admin_token_sha256"
+
+
+def token_hash(token: str) -> str:
+    # The token has ≥ 128 random bits, so a plain hash cannot be brute-forced; no salt or KDF needed.
+    return hashlib.sha256(token.encode("utf-8")).hexdigest()
+
+
+def ensure_admin_token(store, env_token: str | None) -> tuple[str, str | None]:
+    """The hash to check against, and the new token when one was generated now (to print once)."""
+    if env_token:
+        return token_hash(env_token), None
+    stored = store.get_config(ADMIN_HASH_KEY) if store is not None else None
+    if stored:
+        return stored, None
+    token = secrets.token_urlsafe(24)  # 192 bits
+    digest = token_hash(token)
+    if store is not None:
+        store.set_config(ADMIN_HASH_KEY, digest)
+    return digest, token
+
+
+def presented_token(conn: HTTPConnection) -> str | None:
+    header = conn.headers.get("authorization", "")
+    if header.lower().startswith("bearer "):
+        return header[7:].strip() or None
+    return conn.cookies.get(ADMIN_COOKIE) or None
+
+
+def is_admin(conn: HTTPConnection) -> bool:
+    token = presented_token(conn)
+    return token is not None and hmac.compare_digest(token_hash(token), conn.app.state.admin_token_hash)
+
+
+def require_admin(request: Request) -> None:
+    token = presented_token(request)
+    if token is None:
+        raise HTTPException(
+            401, "this needs the experimenter token", headers={"WWW-Authenticate": 'Bearer realm="admin"'}
+        )
+    if not hmac.compare_digest(token_hash(token), request.app.state.admin_token_hash):
+        raise HTTPException(403, "the experimenter token is wrong")
+
+
+AdminDep = Annotated[None, Depends(require_admin)]
+
+
+def origin_allowed(conn: HTTPConnection, allowed_origins: list[str]) -> bool:
+    origin = conn.headers.get("origin")
+    if origin is None:
+        return True
+    if origin in allowed_origins:
+        return True
+    host = conn.headers.get("host")
+    return host is not None and urlsplit(origin).netloc == host

@@ -1,0 +1,139 @@
+"""The experimenter's data endpoints; every one needs the experimenter token (401 without, 403 wrong).
+
+| route | what |
+|---|---|
+| `GET /api/sessions` | sessions, newest first; filters `kind`, `label` (contains), `since`, `until` |
+|  | (ISO 8601), `limit` (≤ 1000), `offset` |
+| `GET /api/sessions/{id}` | one session: its episodes with their metrics |
+| `GET /api/sessions/{id}/log.jsonl` | the event log (JSON Lines, as `treasurehunt export` writes it) |
+| `GET /api/sessions/{id}/csv.zip` | CSV per table (sessions, episodes, steps, decisions, passive trials) |
+| `POST /api/sessions/import` | a JSON Lines log (multipart `file`): 201 with the new session id(s), |
+|  | 422 on a bad file |
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import tempfile
+import zipfile
+from datetime import datetime
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, File, HTTPException, Query, Request, UploadFile
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import Response
+
+from app.web.auth import AdminDep
+from app.web.settings import SettingsDep
+
+router = APIRouter(prefix="/api/sessions")
+
+
+def _plain(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, list | tuple):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, datetime):
+        return obj.isoformat()
+    return obj
+
+
+def _detail_or_404(store: Any, session_id: str) -> Any:
+    try:
+        return store.session_detail(session_id)
+    except KeyError:
+        raise HTTPException(404, f"no session {session_id!r}") from None
+
+
+@router.get("")
+async def list_sessions(
+    request: Request,
+    _: AdminDep,
+    kind: str | None = Query(None, max_length=32),
+    label: str | None = Query(None, max_length=200),
+    since: datetime | None = None,
+    until: datetime | None = None,
+    limit: int = Query(100, ge=1, le=1000),
+    offset: int = Query(0, ge=0),
+) -> list[dict[str, Any]]:
+    store = request.app.state.store
+    rows = await run_in_threadpool(
+        store.list_sessions,
+        kind=kind,
+        label_contains=label,
+        since=since,
+        until=until,
+        limit=limit,
+        offset=offset,
+    )
+    out = _plain(rows)
+    for row in out:  # an uploaded scenario travels with its session; the list needs only its name
+        (row.get("meta") or {}).pop("scenario_json", None)
+    return out
+
+
+@router.get("/{session_id}")
+async def session_detail(request: Request, _: AdminDep, session_id: str) -> dict[str, Any]:
+    return _plain(await run_in_threadpool(_detail_or_404, request.app.state.store, session_id))
+
+
+@router.get("/{session_id}/log.jsonl")
+async def session_log(request: Request, _: AdminDep, session_id: str) -> Response:
+    store = request.app.state.store
+    await run_in_threadpool(_detail_or_404, store, session_id)
+    out = io.StringIO()
+    await run_in_threadpool(store.export_jsonl, session_id, out)
+    return Response(
+        out.getvalue(),
+        media_type="application/x-ndjson",
+        headers={"Content-Disposition": f'attachment; filename="session-{session_id}.jsonl"'},
+    )
+
+
+@router.get("/{session_id}/csv.zip")
+async def session_csv(request: Request, _: AdminDep, session_id: str) -> Response:
+    store = request.app.state.store
+    await run_in_threadpool(_detail_or_404, store, session_id)
+
+    def build() -> bytes:
+        with tempfile.TemporaryDirectory() as tmp:
+            paths = store.export_csv(Path(tmp), [session_id])
+            buf = io.BytesIO()
+            with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+                for path in paths:
+                    zf.write(path, Path(path).name)
+            return buf.getvalue()
+
+    return Response(
+        await run_in_threadpool(build),
+        media_type="application/zip",
+        headers={"Content-Disposition": f'attachment; filename="session-{session_id}-csv.zip"'},
+    )
+
+
+@router.post("/import", status_code=201)
+async def import_log(
+    request: Request, _: AdminDep, settings: SettingsDep, file: Annotated[UploadFile, File()]
+) -> dict:
+    data = await file.read(settings.max_upload_bytes * 50 + 1)
+    if len(data) > settings.max_upload_bytes * 50:
+        raise HTTPException(413, f"{file.filename}: larger than {settings.max_upload_bytes * 50} bytes")
+    name = Path(file.filename or "upload.jsonl").name
+    store = request.app.state.store
+
+    def load() -> list[str]:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / name
+            path.write_bytes(data)
+            try:
+                return store.import_jsonl(path)
+            except ValueError as exc:
+                # the loader names the file by our temporary path: name it as the user did
+                raise HTTPException(422, str(exc).replace(str(path), name)) from None
+
+    return {"sessions": await run_in_threadpool(load)}

@@ -1,0 +1,91 @@
+"""`create_app(settings)`: the FastAPI app with its store, live runs and uploads on `app.state`.
+
+On start (the lifespan): open the store (migrating it to the current schema), set up the hash of the
+experimenter token, warm the sensing kernels in the background. On stop (SIGINT or SIGTERM, through
+uvicorn): close every run (unfinished episodes end with `stopped`, rows are committed, viser servers
+stop and free their ports), then close the store.
+
+Errors: an unexpected exception answers 500 with `{"detail": "internal error"}`: no stack trace and no
+path reaches a client (the server's log has them).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI, Request, WebSocket
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+import sim
+from app.live.manager import RunManager
+from app.web import data, pages, runs
+from app.web.auth import ensure_admin_token
+from app.web.relay import relay_viser
+from app.web.settings import Settings, default_settings
+
+log = logging.getLogger("treasurehunt.web")
+
+
+def _warm_up() -> None:
+    """Run a few steps once so the first watched run does not pay for imports and kernel loading."""
+    from sim.episode import Episode
+    from sim.runner import run_episode
+    from sim.scenario import load_scenario
+    from strategies.registry import make_strategy
+
+    try:
+        run_episode(Episode(load_scenario("lab-1"), "fog", 0), make_strategy("adaptive-switch"), max_steps=20)
+    except Exception:
+        log.exception("warm-up failed")
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or default_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        from app.store import Store, database_url_for
+
+        url = database_url_for(settings.data_dir, settings.database_url)
+        store = await run_in_threadpool(Store, url)
+        app.state.store = store
+        env_token = settings.admin_token.get_secret_value() if settings.admin_token else None
+        app.state.admin_token_hash, app.state.new_admin_token = ensure_admin_token(store, env_token)
+        app.state.runs = RunManager(store, max_runs=settings.max_runs)
+        app.state.uploads = runs.Uploads()
+        threading.Thread(target=_warm_up, name="warm-up", daemon=True).start()
+        try:
+            yield
+        finally:
+            await run_in_threadpool(app.state.runs.close)
+            await run_in_threadpool(store.close)
+
+    app = FastAPI(
+        title="Treasure Hunt Lab",
+        version=sim.__version__,
+        description="Watch robot strategies hunt for treasure side by side; collect and export sessions.",
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.include_router(pages.router)
+    app.include_router(runs.router)
+    app.include_router(data.router)
+    app.mount("/static", StaticFiles(directory=settings.static_dir), name="static")
+
+    @app.websocket("/ws/viser/{scene_id}")
+    async def viser_socket(websocket: WebSocket, scene_id: str) -> None:
+        async def resolve(sid: str, _ws: WebSocket) -> int | None:
+            return app.state.runs.viser_port(sid)
+
+        await relay_viser(websocket, scene_id, resolve, settings.allowed_origins)
+
+    @app.exception_handler(Exception)
+    async def internal_error(request: Request, exc: Exception) -> JSONResponse:
+        log.exception("unhandled error on %s %s", request.method, request.url.path)
+        return JSONResponse({"detail": "internal error"}, status_code=500)
+
+    return app

@@ -1,0 +1,51 @@
+"""Settings of the web app, from the environment (`TREASUREHUNT_*`) and `treasurehunt serve`'s options.
+
+| setting | env | default |
+|---|---|---|
+| data_dir | TREASUREHUNT_DATA_DIR | ./treasurehunt-data (the SQLite file lives here) |
+| database_url | TREASUREHUNT_DATABASE_URL | SQLite in data_dir; `postgresql+psycopg://…` for PostgreSQL |
+| admin_token | TREASUREHUNT_ADMIN_TOKEN | none: generated at first start, printed once, kept as a hash |
+| static_dir | TREASUREHUNT_STATIC_DIR | the repository's `static/` |
+| max_runs | TREASUREHUNT_MAX_RUNS | 4 live watch runs per process |
+| max_lanes | TREASUREHUNT_MAX_LANES | 9 strategies per watch run |
+| max_upload_bytes | TREASUREHUNT_MAX_UPLOAD_BYTES | 2 MB per uploaded file |
+| allowed_origins | TREASUREHUNT_ALLOWED_ORIGINS | more origins for websockets (JSON list): a proxy's |
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+from typing import Annotated
+
+from fastapi import Depends, Request
+from pydantic import Field, SecretStr
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+REPO_STATIC_DIR = Path(__file__).resolve().parents[2] / "static"
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="TREASUREHUNT_", frozen=True, extra="ignore")
+
+    data_dir: Path = Path("treasurehunt-data")
+    database_url: str | None = None
+    admin_token: SecretStr | None = None
+    static_dir: Path = REPO_STATIC_DIR
+    max_runs: int = Field(4, ge=1, le=64)
+    max_lanes: int = Field(9, ge=1, le=16)
+    max_upload_bytes: int = Field(2_000_000, ge=1_000)
+    allowed_origins: list[str] = []
+
+
+@lru_cache(maxsize=1)
+def default_settings() -> Settings:
+    return Settings()
+
+
+def get_settings(request: Request) -> Settings:
+    """The settings the app was created with (a dependency: routes never read the environment)."""
+    return request.app.state.settings
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]

@@ -1,0 +1,224 @@
+// The observer view: start or join a watch run, show its 3D scene (viser, through the app's relay),
+// its live metrics and N_v(t) plot, and send its controls over the app's websocket.
+"use strict";
+
+const LANE_COLOURS = ["#e6781e", "#2878dc", "#963cc8", "#1eaaaa", "#c83c78", "#6e6e28"];  // scene.LANE_COLOURS
+const $ = (id) => document.getElementById(id);
+const view = { run: null, socket: null, series: [], lanes: [], catalog: null, closedByUs: false };
+
+function wsUrl(path) {
+  return (location.protocol === "https:" ? "wss://" : "ws://") + location.host + path;
+}
+
+function fmt(x, digits) {
+  return x === null || x === undefined ? "–" : Number(x).toFixed(digits);
+}
+
+async function api(method, path, body) {
+  const init = { method, headers: {} };
+  if (body instanceof FormData) init.body = body;
+  else if (body !== undefined) { init.body = JSON.stringify(body); init.headers["Content-Type"] = "application/json"; }
+  const r = await fetch(path, init);
+  const data = await r.json().catch(() => ({}));
+  if (!r.ok) {
+    let d = data.detail;
+    if (Array.isArray(d)) d = d.map((e) => (e.loc || []).join(".") + ": " + e.msg).join("\n");
+    else if (d && typeof d === "object") d = d.message + (d.known ? "\nknown: " + d.known.join(", ") : "");
+    throw new Error(d || r.status + " " + r.statusText);
+  }
+  return data;
+}
+
+// ------------------------------------------------------------------------------------------ the form
+async function loadCatalog() {
+  const c = await api("GET", "/api/catalog");
+  view.catalog = c;
+  const sc = $("scenario");
+  for (const s of c.scenarios) sc.add(new Option(`${s.id} (${s.n_targets} targets)`, s.id));
+  sc.value = "webots-a-15";
+  for (const p of c.presets) $("preset").add(new Option(p.name, p.name));
+  for (const cond of c.conditions) $("conditions").append(new Option(cond));
+  const box = $("strategies");
+  for (const s of c.strategies) {
+    const row = document.createElement("div");
+    const id = "s-" + s.name;
+    row.innerHTML = `<label title="${s.description}"><input type="checkbox" id="${id}" value="${s.name}"> ${s.name}</label>`;
+    if (s.takes_params) {
+      const f = document.createElement("input");
+      f.type = "file"; f.accept = ".json"; f.id = "p-" + s.name; f.title = "parameter file for " + s.name;
+      f.hidden = true;
+      row.append(f);
+    }
+    box.append(row);
+    row.querySelector("input[type=checkbox]").addEventListener("change", (e) => {
+      const f = $("p-" + s.name);
+      if (f) f.hidden = !e.target.checked;
+    });
+  }
+  for (const name of ["adaptive-switch", "frontier", "wall-follow"]) {
+    const el = $("s-" + name);
+    if (el) { el.checked = true; el.dispatchEvent(new Event("change")); }
+  }
+}
+
+async function upload(path, file, extra) {
+  const fd = new FormData();
+  fd.append("file", file);
+  for (const [k, v] of Object.entries(extra || {})) fd.append(k, v);
+  return api("POST", path, fd);
+}
+
+async function gatherRun() {
+  const body = { seed: Number($("seed").value || 0), condition: $("condition").value.trim() || null, strategies: [] };
+  const preset = $("preset").value;
+  if (preset) body.preset = preset;
+  const file = $("scenario-file").files[0];
+  if (file) body.scenario = (await upload("/api/uploads/scenario", file)).scenario;
+  else if (!preset || $("scenario").dataset.touched) body.scenario = $("scenario").value;
+  for (const s of view.catalog.strategies) {
+    if (!$("s-" + s.name).checked) continue;
+    const lane = { name: s.name };
+    const pf = $("p-" + s.name);
+    if (pf && pf.files[0]) lane.params_upload = (await upload("/api/uploads/params", pf.files[0], { strategy: s.name })).upload_id;
+    body.strategies.push(lane);
+  }
+  return body;
+}
+
+async function start(extra) {
+  $("form-error").textContent = "";
+  try {
+    const body = Object.assign(await gatherRun(), extra || {});
+    const run = await api("POST", "/api/runs", body);
+    attach(run.run_id);
+  } catch (e) {
+    $("form-error").textContent = e.message;
+  }
+}
+
+// ------------------------------------------------------------------------------------------ a run
+function attach(runId) {
+  if (view.socket) { view.closedByUs = true; view.socket.close(); }
+  view.closedByUs = false;
+  view.run = runId;
+  view.series = [];
+  history.replaceState(null, "", "/watch?run=" + runId);
+  $("viewer").src = "/viser/?websocket=" + encodeURIComponent(wsUrl("/ws/viser/" + runId));
+  const ws = new WebSocket(wsUrl("/ws/runs/" + runId));
+  view.socket = ws;
+  ws.onmessage = (ev) => {
+    const msg = JSON.parse(ev.data);
+    if (msg.type === "status") onStatus(msg);
+    else if (msg.type === "error") $("run-error").textContent = "refused: " + msg.detail;
+    else if (msg.type === "closed") { $("state").textContent = "stopped"; enable(false); }
+  };
+  ws.onclose = (ev) => {
+    if (view.closedByUs || view.socket !== ws) return;
+    if (ev.code === 4404) { $("state").textContent = "no such run"; enable(false); return; }
+    $("state").textContent = "disconnected";
+    enable(false);
+  };
+  enable(true);
+}
+
+function send(cmd) {
+  if (view.socket && view.socket.readyState === WebSocket.OPEN) view.socket.send(JSON.stringify(cmd));
+}
+
+function enable(on) {
+  for (const b of $("controls").querySelectorAll("button, select, input")) b.disabled = !on;
+}
+
+function onStatus(s) {
+  $("state").textContent = s.state + (s.state === "running" ? " · " + s.speed : "");
+  $("run-label").textContent = `${s.scenario} · ${s.condition} · seed ${s.seed} · t = ${fmt(s.t_s, 1)} / ${fmt(s.horizon_s, 0)} s`;
+  $("pause").textContent = s.state === "paused" ? "Resume" : "Pause";
+  $("pause").dataset.paused = s.state === "paused" ? "1" : "";
+  for (const b of document.querySelectorAll("[data-speed]")) b.classList.toggle("on", b.dataset.speed === s.speed);
+  $("rays").checked = s.depth_rays;
+  $("run-error").textContent = s.error ? "run error: " + s.error : "";
+  if (s.series_reset || view.series.length !== s.lanes.length) view.series = s.lanes.map(() => []);
+  s.series_tail.forEach((tail, i) => { view.series[i].push(...tail); });
+  const follow = $("follow");
+  if (follow.options.length !== s.lanes.length + 1) {
+    follow.length = 1;
+    s.lanes.forEach((l, i) => follow.add(new Option(l.label, String(i))));
+  }
+  follow.value = s.follow === null ? "" : String(s.follow);
+  const tbody = $("metrics").querySelector("tbody");
+  tbody.innerHTML = "";
+  s.lanes.forEach((l, i) => {
+    const tr = document.createElement("tr");
+    const note = l.error ? "⚠ " + l.error : (l.done ? l.end_reason : "");
+    tr.innerHTML = `<td><i class="swatch" style="background:${LANE_COLOURS[i % 6]}"></i>${l.label}</td>
+      <td>${fmt(l.t_s, 1)}</td><td>${fmt(l.D_m, 1)}</td><td>${l.N_v}/${l.N}</td><td>${l.correct}</td>
+      <td>${l.J}</td><td>${fmt(l.B_bits, 2)}</td><td>${fmt(l.eta_v, 3)}</td><td>${l.mode || "–"}</td>
+      <td class="muted">${note}</td>`;
+    tbody.append(tr);
+  });
+  view.lanes = s.lanes;
+  view.horizon = s.horizon_s;
+  drawPlot();
+}
+
+function drawPlot() {
+  const cv = $("plot");
+  const ctx = cv.getContext("2d");
+  const w = cv.width, h = cv.height, pad = 28;
+  ctx.clearRect(0, 0, w, h);
+  const n = Math.max(1, ...view.lanes.map((l) => l.N));
+  const tmax = Math.max(1, view.horizon || 1);
+  ctx.strokeStyle = "#d0d7de"; ctx.fillStyle = "#656d76"; ctx.font = "11px system-ui";
+  ctx.beginPath(); ctx.moveTo(pad, 6); ctx.lineTo(pad, h - pad); ctx.lineTo(w - 6, h - pad); ctx.stroke();
+  ctx.fillText(String(n), 6, 12); ctx.fillText("0", 14, h - pad); ctx.fillText(tmax.toFixed(0) + " s", w - 40, h - 10);
+  view.series.forEach((pts, i) => {
+    if (!pts.length) return;
+    ctx.strokeStyle = LANE_COLOURS[i % 6]; ctx.lineWidth = 2; ctx.beginPath();
+    pts.forEach(([t, nv], j) => {
+      const x = pad + (w - pad - 6) * (t / tmax), y = (h - pad) - (h - pad - 6) * (nv / n);
+      if (j === 0) ctx.moveTo(x, y); else ctx.lineTo(x, y);
+    });
+    ctx.stroke();
+  });
+}
+
+async function refreshLive() {
+  try {
+    const runs = await api("GET", "/api/runs");
+    const el = $("live-runs");
+    el.innerHTML = runs.length ? "" : "none";
+    for (const r of runs) {
+      const a = document.createElement("a");
+      a.href = "#"; a.textContent = `${r.scenario} · ${r.condition} · ${r.lanes.length} strategies (${r.state})`;
+      a.onclick = (e) => { e.preventDefault(); attach(r.run_id); };
+      el.append(a, document.createElement("br"));
+    }
+  } catch (e) { /* the list is a convenience */ }
+}
+
+// ------------------------------------------------------------------------------------------ wiring
+$("start-form").addEventListener("submit", (e) => { e.preventDefault(); start(); });
+$("scenario").addEventListener("change", () => { $("scenario").dataset.touched = "1"; });
+$("replay").addEventListener("click", () => {
+  const sid = $("replay-session").value.trim();
+  if (!sid) { $("form-error").textContent = "give a session id to replay"; return; }
+  start({ replay_session: sid, scenario: undefined });
+});
+$("pause").addEventListener("click", () => send({ type: $("pause").dataset.paused ? "resume" : "pause" }));
+$("step").addEventListener("click", () => send({ type: "step" }));
+for (const b of document.querySelectorAll("[data-speed]")) b.addEventListener("click", () => send({ type: "speed", value: b.dataset.speed }));
+$("restart").addEventListener("click", () => send({ type: "restart" }));
+$("new-seed").addEventListener("click", () => send({ type: "new_seed" }));
+$("follow").addEventListener("change", () => send({ type: "follow", lane: $("follow").value === "" ? null : Number($("follow").value) }));
+$("rays").addEventListener("change", () => send({ type: "depth_rays", on: $("rays").checked }));
+$("stop").addEventListener("click", async () => {
+  if (!view.run) return;
+  try { await api("DELETE", "/api/runs/" + view.run); } catch (e) { $("run-error").textContent = e.message; }
+});
+
+loadCatalog().then(() => {
+  const runId = new URLSearchParams(location.search).get("run");
+  if (runId) attach(runId);
+}).catch((e) => { $("form-error").textContent = "could not load the catalog: " + e.message; });
+refreshLive();
+setInterval(refreshLive, 5000);

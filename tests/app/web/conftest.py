@@ -1,0 +1,40 @@
+"""Fixtures of the web-app tests: an app on a temporary SQLite store, in a TestClient or on a real port."""
+
+from __future__ import annotations
+
+import pytest
+from fastapi.testclient import TestClient
+
+from app.web.factory import create_app
+from app.web.settings import Settings
+from tests.app.web.server import LiveServer
+
+ADMIN_TOKEN = "test-experimenter-token-0123456789"
+
+
+@pytest.fixture
+def settings(tmp_path) -> Settings:
+    return Settings(data_dir=tmp_path / "data", admin_token=ADMIN_TOKEN, max_runs=3)
+
+
+@pytest.fixture
+def client(settings):
+    with TestClient(create_app(settings)) as c:
+        yield c
+
+
+@pytest.fixture
+def admin_token() -> str:
+    return ADMIN_TOKEN
+
+
+@pytest.fixture
+def admin_headers() -> dict[str, str]:
+    return {"Authorization": f"Bearer {ADMIN_TOKEN}"}
+
+
+@pytest.fixture
+def live_server(settings):
+    server = LiveServer(settings).start()
+    yield server
+    server.stop()

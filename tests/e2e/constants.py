@@ -1,0 +1,1 @@
+ADMIN_TOKEN = "browser-test-experimenter-token-42"
