@@ -32,6 +32,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def handle(args: argparse.Namespace) -> int:
     import uvicorn
+    from pydantic import ValidationError
 
     from app.store import Store, database_url_for
     from app.web.auth import ensure_admin_token
@@ -45,7 +46,11 @@ def handle(args: argparse.Namespace) -> int:
         overrides["data_dir"] = args.data_dir
     if args.database_url is not None:
         overrides["database_url"] = args.database_url
-    settings = Settings(**overrides)
+    try:
+        settings = Settings(**overrides)
+    except ValidationError as exc:  # a bad TREASUREHUNT_* variable: name it, without pydantic's noise
+        problems = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        raise ValueError(f"settings (TREASUREHUNT_* environment variables): {problems}") from None
     url = database_url_for(settings.data_dir, settings.database_url)
     # Open the store once here, so that a bad URL fails before uvicorn starts and a new token is printed.
     store = Store(url)

@@ -55,10 +55,16 @@ def _strategy_for(spec: LaneSpec) -> Any:
 
 class RunManager:
     def __init__(
-        self, store: Any, *, max_runs: int = 4, make_strategy: Callable[[LaneSpec], Any] | None = None
+        self,
+        store: Any,
+        *,
+        max_runs: int = 4,
+        run_id_prefix: str = "",
+        make_strategy: Callable[[LaneSpec], Any] | None = None,
     ):
         self._store = store
         self.max_runs = max_runs
+        self._prefix = f"{run_id_prefix}-" if run_id_prefix else ""
         self._make_strategy = make_strategy or _strategy_for
         self._runs: dict[str, tuple[WatchRun, viser.ViserServer]] = {}
         self._lock = threading.Lock()
@@ -74,7 +80,7 @@ class RunManager:
                         "finished; stop one first"
                     )
                 self._close_locked(done[0].run_id)
-            run_id = secrets.token_hex(16)
+            run_id = self._prefix + secrets.token_hex(16)
             server = _quiet_viser_server()
             try:
                 # an episode built only to read the sensors in effect (after fog) for the drawing

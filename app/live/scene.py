@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import shapely
@@ -192,6 +193,7 @@ class ObserverScene:
         self._rays = []
         self._trails: list[list[tuple[float, float]]] = []
         self._trail_nodes: list[int] = []
+        self._trail_handles: list[Any] = []
         for i, label in enumerate(labels):
             dx, dy = self.offsets_m[i]
             colour = LANE_COLOURS[i % len(LANE_COLOURS)]
@@ -227,6 +229,7 @@ class ObserverScene:
             self._rays.append(None)
             self._trails.append([])
             self._trail_nodes.append(0)
+            self._trail_handles.append(None)
 
     # ------------------------------------------------------------------------------------------
     def update(self, views: Sequence[LaneView]) -> None:
@@ -271,17 +274,21 @@ class ObserverScene:
             return
         pts = np.array([(px, py, 0.05) for px, py in trail], dtype=np.float32)
         segments = np.stack([pts[:-1], pts[1:]], 1)
-        colour = LANE_COLOURS[i % len(LANE_COLOURS)]
-        self.server.scene.add_line_segments(
-            f"/lane{i}/trail/{self._trail_nodes[i]}",
-            segments,
-            colors=colour,
-            thickness=2.0,
-            thickness_units="screen",
-        )
+        handle = self._trail_handles[i]
+        if handle is None:
+            self._trail_handles[i] = self.server.scene.add_line_segments(
+                f"/lane{i}/trail/{self._trail_nodes[i]}",
+                segments,
+                colors=LANE_COLOURS[i % len(LANE_COLOURS)],
+                thickness=2.0,
+                thickness_units="screen",
+            )
+        else:
+            handle.points = segments
         if len(trail) >= TRAIL_CHUNK:
             # freeze this chunk; the next one starts where it ended
             self._trail_nodes[i] += 1
+            self._trail_handles[i] = None
             self._trails[i] = [trail[-1]]
 
     def clear_trails(self) -> None:
@@ -290,6 +297,7 @@ class ObserverScene:
                 self.server.scene.remove_by_name(f"/lane{i}/trail/{c}")
             self._trails[i] = []
             self._trail_nodes[i] = 0
+            self._trail_handles[i] = None
 
     def follow(self, lane: int | None, pose: tuple[float, float, float] | None) -> None:
         """Point every observer's camera at a robot (from behind and above), or leave cameras alone."""

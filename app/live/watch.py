@@ -39,7 +39,7 @@ from sim.world import Scenario
 
 TICK_HZ = 20.0
 SPEEDS: Mapping[str, float | None] = {"1x": 1.0, "4x": 4.0, "16x": 16.0, "max": None}
-MAX_STEP_BUDGET_S = 0.030  # at "max": stepping time per 50 ms tick, the rest is for drawing and the server
+MAX_STEP_BUDGET_S = 0.040  # at "max": stepping time per 50 ms tick, the rest is for drawing and the server
 SERIES_EVERY_S = 1.0  # one N_v(t) point per simulated second (and one at every classification)
 TICK_HISTORY = 4096  # tick durations kept for the benchmark
 
@@ -237,6 +237,7 @@ class WatchRun:
         self.seed = spec.seed
         self.session_id: str | None = None
         self.tick_times_s: deque[float] = deque(maxlen=TICK_HISTORY)
+        self.ticks_done = 0
         self.steps_taken = 0  # lockstep steps (each advances every unfinished lane once)
         self.error: str | None = None
         self.created_at = time.time()
@@ -299,6 +300,7 @@ class WatchRun:
                 self.paused = True
                 self._publish()
             self.tick_times_s.append(time.perf_counter() - t0)
+            self.ticks_done += 1
             next_tick += self.tick_s
             delay = next_tick - time.perf_counter()
             if delay < -self.tick_s:  # fell behind by more than a tick: do not try to catch up

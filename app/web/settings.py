@@ -10,6 +10,7 @@
 | max_lanes | TREASUREHUNT_MAX_LANES | 9 strategies per watch run |
 | max_upload_bytes | TREASUREHUNT_MAX_UPLOAD_BYTES | 2 MB per uploaded file |
 | allowed_origins | TREASUREHUNT_ALLOWED_ORIGINS | more origins for websockets (JSON list): a proxy's |
+| worker_id | TREASUREHUNT_WORKER_ID | none; `w1` makes run ids `w1-…` (several processes, docs/app.md) |
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 from typing import Annotated
 
 from fastapi import Depends, Request
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 REPO_STATIC_DIR = Path(__file__).resolve().parents[2] / "static"
@@ -36,6 +37,18 @@ class Settings(BaseSettings):
     max_lanes: int = Field(9, ge=1, le=16)
     max_upload_bytes: int = Field(2_000_000, ge=1_000)
     allowed_origins: list[str] = []
+    # with several app processes behind one proxy: each process's name, put in front of its run ids so
+    # the proxy can send a run's requests and websockets to the process that holds it (docs/app.md)
+    worker_id: str = Field("", pattern=r"^[a-z0-9]{0,16}$")
+
+    @field_validator("static_dir")
+    @classmethod
+    def _has_pages(cls, value: Path) -> Path:
+        if not (value / "index.html").is_file():
+            raise ValueError(
+                f"{value} holds no index.html: set TREASUREHUNT_STATIC_DIR to the project's static/ folder"
+            )
+        return value
 
 
 @lru_cache(maxsize=1)

@@ -225,3 +225,17 @@ def test_too_many_live_runs_is_429(client):
         start(client)
     r = client.post("/api/runs", json={"scenario": "lab-1", "strategies": [{"name": "wall-follow"}]})
     assert r.status_code == 429 and "limit" in r.text
+
+
+def test_a_worker_id_prefixes_run_ids_for_a_proxy_to_route_on(tmp_path):
+    from fastapi.testclient import TestClient
+
+    from app.web.factory import create_app
+    from app.web.settings import Settings
+
+    with TestClient(create_app(Settings(data_dir=tmp_path, admin_token="t" * 30, worker_id="w2"))) as c:
+        run_id = start(c)["run_id"]
+        assert run_id.startswith("w2-") and len(run_id) == 3 + 32
+        assert c.get(f"/api/runs/{run_id}").status_code == 200
+    with pytest.raises(ValueError, match="worker_id"):
+        Settings(data_dir=tmp_path, worker_id="W 1")
