@@ -8,7 +8,7 @@ relay, an SQLite store taking every row):
 - 1×: a run of 6 strategies at speed 1×, with two observers connected (each a headless viser client
   through the relay plus the page's status websocket): tick rate [Hz], tick time p50/p95/p99/max [ms],
   simulated over wall time, robot pose updates per second each observer got, CPU of the process.
-- max: the same run switched to speed "max", still drawing: simulated over wall time, tick p99.
+- max: the same run restarted at speed "max", still drawing: simulated over wall time, tick p99.
 - start: Chromium (Playwright) on /watch clicks Start; the time until the browser's viser socket gets
   the frame that creates the robots, and until a screenshot of the view shows lane 0's robot colour
   (median over trials).
@@ -201,6 +201,8 @@ def main() -> int:
                 p.wait_for(lambda s: "/lane5/robot" in s.nodes, 30)
             time.sleep(2)
             one = measure_window(run, probes, args.seconds)
+            # from the start again, so that the 600 s horizon is not reached inside the window
+            run.command({"type": "restart"})
             run.command({"type": "speed", "value": "max"})
             time.sleep(0.5)
             fastest = measure_window(run, probes, args.max_seconds)

@@ -8,11 +8,13 @@
 | `WatchRun` | the loop, on its own thread: each tick (20 Hz) applies the queued commands, steps every |
 |  | lane as often as the speed asks, draws the scene and flushes viser |
 
-Speeds: `1x`, `4x`, `16x` advance simulated time by that multiple of wall time; `max` steps for up to
-`MAX_STEP_BUDGET_S` of each tick and then draws. Commands (`WatchRun.command`, from any thread):
-`pause`, `resume`, `step` (one step of every lane, paused), `speed`, `restart` (same seed), `new_seed`,
-`follow` (a lane, or None), `depth_rays`. Every start or restart is a new session in the store, so each
-watched run can be found, exported and replayed later. The loop never runs on the server's event loop;
+Speeds: `1x`, `4x`, `16x` advance simulated time by that multiple of wall time; `max` steps for what is
+left of each tick after drawing (as long as the last draw took) and a margin, then draws.
+
+Commands (`WatchRun.command`, from any thread): `pause`, `resume`, `step` (one step of every lane,
+paused), `speed`, `restart` (same seed), `new_seed`, `follow` (a lane, or None), `depth_rays`. Every
+start or restart is a new session in the store, so each watched run can be found, exported and
+replayed later. The loop never runs on the server's event loop;
 the web layer reads `snapshot()`, a plain dict rebuilt after every tick.
 """
 
@@ -39,7 +41,7 @@ from sim.world import Scenario
 
 TICK_HZ = 20.0
 SPEEDS: Mapping[str, float | None] = {"1x": 1.0, "4x": 4.0, "16x": 16.0, "max": None}
-MAX_STEP_BUDGET_S = 0.040  # at "max": stepping time per 50 ms tick, the rest is for drawing and the server
+TICK_MARGIN_S = 0.005  # at "max": time left free in each tick for the server's other threads
 SERIES_EVERY_S = 1.0  # one N_v(t) point per simulated second (and one at every classification)
 TICK_HISTORY = 4096  # tick durations kept for the benchmark
 
@@ -243,6 +245,7 @@ class WatchRun:
         self.created_at = time.time()
         self._due_steps = 0.0
         self._version = 0
+        self._draw_s = 0.0  # how long the last draw and publish took
 
     # ------------------------------------------------------------------------------------------
     def start(self) -> None:
@@ -292,9 +295,11 @@ class WatchRun:
             try:
                 changed = self._apply_commands()
                 changed |= self._advance(t0)
+                t1 = time.perf_counter()
                 if changed or self._moving():
                     self._draw()
                 self._publish()
+                self._draw_s = time.perf_counter() - t1
             except Exception as exc:
                 self.error = f"{type(exc).__name__}: {exc}"
                 self.paused = True
@@ -355,7 +360,8 @@ class WatchRun:
         factor = SPEEDS[self.speed]
         stepped = False
         if factor is None:
-            while time.perf_counter() - t0 < MAX_STEP_BUDGET_S and self._step_all():
+            budget_s = self.tick_s - self._draw_s - TICK_MARGIN_S
+            while time.perf_counter() - t0 < budget_s and self._step_all():
                 stepped = True
             return stepped
         dt = self.spec.scenario.dt_s

@@ -393,10 +393,13 @@ async def stop_run(request: Request, run_id: str) -> dict[str, Any]:
 
 
 def _check_command(run, command: Any) -> None:
+    """Refuse what the run's state makes meaningless (the loop would ignore it silently)."""
     if isinstance(command, _Follow) and command.lane is not None and command.lane >= len(run.lanes):
         raise HTTPException(
             422, f"follow: lane {command.lane} does not exist; lanes are 0..{len(run.lanes) - 1}"
         )
+    if isinstance(command, _Simple) and command.type in ("pause", "resume", "step") and run.finished:
+        raise HTTPException(409, f"{command.type}: the run has finished; restart it or draw a new seed")
 
 
 @router.websocket("/ws/runs/{run_id}")

@@ -239,3 +239,19 @@ def test_a_worker_id_prefixes_run_ids_for_a_proxy_to_route_on(tmp_path):
         assert c.get(f"/api/runs/{run_id}").status_code == 200
     with pytest.raises(ValueError, match="worker_id"):
         Settings(data_dir=tmp_path, worker_id="W 1")
+
+
+def test_commands_out_of_order_for_a_finished_run_are_refused(client):
+    run_id = start(client, condition="fog+time=2", speed="max")["run_id"]
+    first = wait_for(client, run_id, lambda s: s["state"] == "finished")
+    for kind in ("step", "resume", "pause"):
+        r = client.post(f"/api/runs/{run_id}/commands", json={"type": kind})
+        assert r.status_code == 409 and "finished" in r.text
+    with client.websocket_connect(f"/ws/runs/{run_id}") as ws:
+        ws.send_text(json.dumps({"type": "step"}))
+        while (msg := ws.receive_json())["type"] == "status":
+            pass
+        assert msg["type"] == "error" and "finished" in msg["detail"]
+    assert client.post(f"/api/runs/{run_id}/commands", json={"type": "restart"}).status_code == 202
+    restarted = wait_for(client, run_id, lambda s: s["session_id"] not in (None, first["session_id"]))
+    assert restarted["seed"] == 3  # a restart keeps the seed and is a new session
