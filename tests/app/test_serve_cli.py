@@ -12,8 +12,7 @@ import httpx
 import pytest
 
 from app.store import Store, database_url_for
-from tests.app.web.server import free_port
-from tests.app.web.test_live import listening_sockets
+from tests.app.web.server import free_port, listening_sockets
 
 
 def start_serve(data_dir, port, *, lines_expected=2, env=None):

@@ -50,3 +50,22 @@ class LiveServer:
     def stop(self) -> None:
         self.server.should_exit = True
         self.thread.join(30)
+
+
+def listening_sockets() -> dict[int, str]:
+    """port -> local address of every listening TCP socket of this machine (from /proc)."""
+    out = {}
+    for path, family in (("/proc/net/tcp", 4), ("/proc/net/tcp6", 6)):
+        try:
+            with open(path) as f:
+                lines = f.read().splitlines()[1:]
+        except FileNotFoundError:
+            continue
+        for line in lines:
+            fields = line.split()
+            local, state = fields[1], fields[3]
+            if state != "0A":  # LISTEN
+                continue
+            addr, port = local.split(":")
+            out[int(port, 16)] = f"v{family}:{addr}"
+    return out

@@ -9,6 +9,7 @@ import pytest
 import websockets.sync.client
 
 from tests.app.viser_probe import open_probe
+from tests.app.web.server import listening_sockets
 
 STRATEGIES = ["adaptive-switch", "frontier", "wall-follow"]
 
@@ -24,25 +25,6 @@ def start(server, **body):
     r = httpx.post(server.url + "/api/runs", json=body, timeout=30)
     assert r.status_code == 201, r.text
     return r.json()["run_id"]
-
-
-def listening_sockets() -> dict[int, str]:
-    """port -> local address of every listening TCP socket of this machine (from /proc)."""
-    out = {}
-    for path, family in (("/proc/net/tcp", 4), ("/proc/net/tcp6", 6)):
-        try:
-            with open(path) as f:
-                lines = f.read().splitlines()[1:]
-        except FileNotFoundError:
-            continue
-        for line in lines:
-            fields = line.split()
-            local, state = fields[1], fields[3]
-            if state != "0A":  # LISTEN
-                continue
-            addr, port = local.split(":")
-            out[int(port, 16)] = f"v{family}:{addr}"
-    return out
 
 
 def test_the_observer_scene_holds_one_world_per_strategy_and_the_robots_move(live_server):
