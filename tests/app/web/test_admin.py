@@ -77,7 +77,8 @@ def run_to_the_end(client, body, headers=None):
     return status
 
 
-def test_a_watch_run_is_stored_exported_and_replayed(client, admin_headers):
+def test_a_watch_run_is_stored_exported_and_replayed(any_db_client, admin_headers):
+    client = any_db_client
     body = {
         "scenario": "lab-1",
         "condition": "fog+time=20",
