@@ -104,6 +104,7 @@ function attach(runId) {
   view.series = [];
   history.replaceState(null, "", "/watch?run=" + runId);
   $("viewer").src = "/viser/?websocket=" + encodeURIComponent(wsUrl("/ws/viser/" + runId));
+  $("viewer-hint").hidden = true;
   const ws = new WebSocket(wsUrl("/ws/runs/" + runId));
   view.socket = ws;
   ws.onmessage = (ev) => {
