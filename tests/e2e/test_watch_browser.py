@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import time
 
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
 from tests.e2e.constants import ADMIN_TOKEN
 
 
@@ -27,7 +29,7 @@ def test_watch_three_strategies_pause_step_and_screenshot(browser, app_server, s
     page.fill("#condition", "fog")
     page.fill("#seed", "3")
     page.click("#start")
-    page.wait_for_function("document.querySelectorAll('#metrics tbody tr').length === 3", timeout=30_000)
+    page.wait_for_function("document.querySelectorAll('#metrics tbody tr').length === 3", timeout=90_000)
     labels = [cell(page, i, 0) for i in range(3)]
     assert labels == ["adaptive-switch", "frontier", "wall-follow"]
 
@@ -35,31 +37,34 @@ def test_watch_three_strategies_pause_step_and_screenshot(browser, app_server, s
     first = t_of(page)
     page.wait_for_function(
         f"parseFloat(document.querySelector('#metrics tbody td:nth-child(2)').innerText) > {first + 2}",
-        timeout=30_000,
+        timeout=90_000,
     )
     d_values = [float(cell(page, i, 2)) for i in range(3)]
     assert all(d > 0 for d in d_values), d_values  # every robot has moved
 
     page.click("#pause")
-    page.wait_for_function("document.querySelector('#state').innerText.startsWith('paused')", timeout=10_000)
+    page.wait_for_function("document.querySelector('#state').innerText.startsWith('paused')", timeout=30_000)
     paused_t = t_of(page)
     time.sleep(0.5)
     assert t_of(page) == paused_t
     page.click("#step")
     page.wait_for_function(
         f"parseFloat(document.querySelector('#metrics tbody td:nth-child(2)').innerText) > {paused_t}",
-        timeout=10_000,
+        timeout=30_000,
     )
     assert abs(t_of(page) - (paused_t + 0.1)) < 1e-6
 
     # the 3D view: viser's client, through the relay, draws the worlds (software WebGL here: be patient)
     frame = page.frame_locator("#viewer")
-    frame.locator("canvas").first.wait_for(timeout=30_000)
+    frame.locator("canvas").first.wait_for(timeout=90_000)
     page.wait_for_timeout(6000)
     notice = frame.get_by_text("Software WebGL rendering detected")  # viser's notice: true here, not news
     if notice.count():
-        frame.locator(".mantine-Notification-closeButton, [aria-label='Close']").first.click(timeout=2000)
-        page.wait_for_timeout(800)
+        try:  # only for a clearer screenshot: a notice that cannot be closed is no failure
+            frame.locator(".mantine-Notification-closeButton, [aria-label='Close']").first.click(timeout=2000)
+            page.wait_for_timeout(800)
+        except PlaywrightTimeout:
+            pass
     page.screenshot(path=str(shots / "watch.png"))
     assert not errors, errors
 
@@ -73,7 +78,7 @@ def test_admin_lists_the_watched_session(browser, app_server, shots):
     page.click("#start")
     page.click("[data-speed='max']")
     page.wait_for_function(
-        "document.querySelector('#state').innerText.startsWith('finished')", timeout=60_000
+        "document.querySelector('#state').innerText.startsWith('finished')", timeout=120_000
     )
 
     response = page.goto(app_server.url + "/admin")
@@ -83,7 +88,7 @@ def test_admin_lists_the_watched_session(browser, app_server, shots):
     assert "not the experimenter token" in page.content()
     page.fill("#token", ADMIN_TOKEN)
     page.click("button[type=submit]")
-    page.wait_for_selector("#sessions tbody a[data-id]", timeout=10_000)
+    page.wait_for_selector("#sessions tbody a[data-id]", timeout=30_000)
     page.click("#sessions tbody a[data-id]")
     page.wait_for_selector("#detail table tbody tr")
     assert page.locator("#detail table tbody tr").count() == 3

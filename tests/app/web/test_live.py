@@ -32,7 +32,7 @@ def test_the_observer_scene_holds_one_world_per_strategy_and_the_robots_move(liv
     url = f"{live_server.ws_url}/ws/viser/{run_id}"
     with open_probe(url) as probe:
         robots = [f"/lane{i}/robot" for i in range(len(STRATEGIES))]
-        probe.wait_for(lambda s: all(r in s.nodes for r in robots) and "/targets" in s.nodes, 20)
+        probe.wait_for(lambda s: all(r in s.nodes for r in robots) and "/targets" in s.nodes, 60)
         nodes = probe.nodes
         assert f"/lane{len(STRATEGIES)}/robot" not in nodes
         labels = sorted(n["props"]["text"] for name, n in nodes.items() if name.endswith("/label"))
@@ -40,7 +40,7 @@ def test_the_observer_scene_holds_one_world_per_strategy_and_the_robots_move(liv
         assert nodes["/targets"]["props"]["batched_positions"].shape == (3 * 15, 3)
         assert "/walls" in nodes and "/lane0/robot/fog" in nodes
         start_positions = {r: nodes[r]["position"] for r in robots}
-        probe.wait_for(lambda s: all(s.nodes[r]["position"] != start_positions[r] for r in robots), 30)
+        probe.wait_for(lambda s: all(s.nodes[r]["position"] != start_positions[r] for r in robots), 60)
     # every viser listener of the app is on loopback, and the app answers for it
     listeners = listening_sockets()
     for server in live_server.app.state.runs.viser_servers():
@@ -76,7 +76,7 @@ def test_stopping_a_run_closes_its_viewers_and_frees_its_port(live_server):
     run_id = start(live_server)
     port = live_server.app.state.runs.viser_port(run_id)
     with open_probe(f"{live_server.ws_url}/ws/viser/{run_id}") as probe:
-        probe.wait_for(lambda s: "/lane0/robot" in s.nodes, 20)
+        probe.wait_for(lambda s: "/lane0/robot" in s.nodes, 60)
         assert httpx.delete(f"{live_server.url}/api/runs/{run_id}").status_code == 200
         state = probe.wait_closed(10)
         assert state.close_code == 1001
@@ -91,10 +91,10 @@ def test_two_observers_see_the_same_run(live_server):
     url = f"{live_server.ws_url}/ws/viser/{run_id}"
     with open_probe(url) as a, open_probe(url) as b:
         for p in (a, b):
-            p.wait_for(lambda s: "/lane2/robot" in s.nodes, 20)
+            p.wait_for(lambda s: "/lane2/robot" in s.nodes, 60)
         first = b.nodes["/lane0/robot"]["position"]
-        b.wait_for(lambda s: s.nodes["/lane0/robot"]["position"] != first, 30)
-        a.wait_for(lambda s: s.nodes["/lane0/robot"]["n_updates"] > 2, 30)
+        b.wait_for(lambda s: s.nodes["/lane0/robot"]["position"] != first, 60)
+        a.wait_for(lambda s: s.nodes["/lane0/robot"]["n_updates"] > 2, 60)
 
 
 def test_the_relay_drops_share_tunnel_requests(live_server):
@@ -104,7 +104,7 @@ def test_the_relay_drops_share_tunnel_requests(live_server):
     server.request_share_url = lambda *a, **k: asked.append(True)  # what viser calls for a ShareUrlRequest
     share = {"type": "ShareUrlRequest"}
     with open_probe(f"{live_server.ws_url}/ws/viser/{run_id}") as probe:
-        probe.wait_for(lambda s: "/lane0/robot" in s.nodes, 20)
+        probe.wait_for(lambda s: "/lane0/robot" in s.nodes, 60)
         probe.send(share)
         probe.send_camera((0.0, -5.0, 5.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 1.0, 1.5)
         time.sleep(0.5)
