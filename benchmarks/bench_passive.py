@@ -9,14 +9,20 @@
 3. Exhaustive search over all 2^n feature subsets (ProbGain's objective) for n = 4 ... 20, with the
    fitted slope of log2(time) against n (1.0 = time doubles with each feature).
 
+CategoricalNB is shown twice: its public ``predict`` (what a user calls; most of its time on one row is
+input validation) and "CategoricalNB compute", its own computation alone (``_joint_log_likelihood`` and the
+argmax, which skip the validation), so the ratio is not read as arithmetic alone.
+
 Targets (issue 3): <= 10 µs per single decision at n = 6, >= 10x faster than CategoricalNB.predict on one
-row. The machine is shared: read medians, and expect a few µs of jitter.
+row. The process is pinned to one core (the first it may use), like the other benchmarks; the machine is
+shared: read medians, and expect a few µs of jitter.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -66,8 +72,15 @@ def car_benchmark(repeats: int) -> dict:
     models["BayesOptimal"] = BayesOptimal(class_prior="equal").fit(X_train, y_train)
     models["CategoricalNB"] = CategoricalNB(class_prior=[0.5, 0.5]).fit(X_train, y_train)
     rows = [X_test[i : i + 1] for i in range(200)]
-    single = _round_robin({n: (m.predict, rows) for n, m in models.items()}, repeats)
-    batch = _round_robin({n: (m.predict, [X_test]) for n, m in models.items()}, max(repeats, 25))
+    cnb = models["CategoricalNB"]
+
+    def cnb_compute(X):  # predict without its input validation (check_is_fitted, _check_X)
+        return cnb.classes_[np.argmax(cnb._joint_log_likelihood(X), axis=1)]
+
+    assert all((cnb_compute(r) == cnb.predict(r)).all() for r in rows)
+    fns = {n: m.predict for n, m in models.items()} | {"CategoricalNB compute": cnb_compute}
+    single = _round_robin({n: (f, rows) for n, f in fns.items()}, repeats)
+    batch = _round_robin({n: (f, [X_test]) for n, f in fns.items()}, max(repeats, 25))
     batch = {n: t / len(X_test) for n, t in batch.items()}
     return {"single_row_us": single, "batched_us_per_row": batch, "n_features": 6, "batch_rows": len(X_test)}
 
@@ -155,17 +168,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
     args = parser.parse_args(argv)
+    core = min(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {core})
 
     car = car_benchmark(args.repeats)
-    print(f"Car data, n = 6, medians over {args.repeats} repeats (µs per decision)")
-    print(f"{'':15} {'single row':>11} {'batched/row':>12} {'CNB / this (1 row)':>19}")
+    print(f"Car data, n = 6, medians over {args.repeats} repeats (µs per decision), core {core}")
+    print(f"{'':21} {'single row':>11} {'batched/row':>12} {'CNB / this (1 row)':>19}")
     cnb = car["single_row_us"]["CategoricalNB"]
     for name, t in car["single_row_us"].items():
-        print(f"{name:15} {t:11.2f} {car['batched_us_per_row'][name]:12.3f} {cnb / t:18.1f}x")
+        print(f"{name:21} {t:11.2f} {car['batched_us_per_row'][name]:12.3f} {cnb / t:18.1f}x")
     worst = max(car["single_row_us"][n] for n in (*HEURISTICS, "BayesOptimal"))
     print(
         f"target <= 10 µs at n = 6: {'met' if worst <= 10 else 'NOT met'} (slowest {worst:.2f} µs); "
-        f">= 10x CategoricalNB: {'met' if cnb / worst >= 10 else 'NOT met'} ({cnb / worst:.1f}x)\n"
+        f">= 10x CategoricalNB: {'met' if cnb / worst >= 10 else 'NOT met'} ({cnb / worst:.1f}x); "
+        f"against CategoricalNB's computation alone "
+        f"({car['single_row_us']['CategoricalNB compute']:.2f} µs): "
+        f"{car['single_row_us']['CategoricalNB compute'] / worst:.1f}x\n"
     )
 
     scaling = scaling_benchmark(args.repeats)
@@ -200,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
             "sklearn": sklearn.__version__,
             "machine": platform.machine(),
             "repeats": args.repeats,
+            "core": core,
         }
         args.out.write_text(
             json.dumps({"meta": meta, "car": car, "scaling": scaling, "exhaustive": ex}, indent=1)

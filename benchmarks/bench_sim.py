@@ -8,12 +8,15 @@ What it measures, all pinned to one core (the first the process may use), median
 
 1. steps/s of `Episode.step` for one agent driving a fixed motion script in webots-a (15 targets), clear
    and fogged, 100 depth rays; also with the log row built, and with the row encoded as JSON text.
-2. the same world with 15 / 60 / 240 targets, and with ×1 / ×4 / ×16 obstacles: µs per step.
-3. one posterior lookup in the compiled tables beside one pgmpy variable-elimination query.
+2. the same world with 15 / 60 / 240 targets, and with ×1 / ×4 / ×16 obstacles: µs per step, the sizes
+   interleaved within each repeat (so drift and noise fall on every size alike, not on the fitted slope).
+3. P(Y | revealed): the public `CompiledModel.posterior(revealed)` call (the headline), beside one pgmpy
+   variable-elimination query; the bare table index with the codes precomputed is shown as well.
 4. ir-sim (PyPI `ir-sim`, installed only in benchmarks/.venv-irsim) on the same 20 m × 20 m world — the
    same obstacles as polygons, the boundary as four walls — one differential robot with a 100-beam lidar
-   over the same 90° and 5 m, headless, the same motion script, collision mode "contact" (in "stop" mode
-   a robot that touched a wall skips its sensor updates, which would flatter it); repeats interleaved.
+   over the same 90° and 5 m, headless, the same motion script, collision mode "contact"; repeats
+   interleaved. (In 2.12.0 "stop" mode does not skip sensor updates — the lidar still costs ~400 µs a
+   step — it freezes the robot at its first touch, so it would no longer drive the script ours drives.)
 """
 
 from __future__ import annotations
@@ -136,7 +139,7 @@ def with_obstacles(base, factor: int):
     ), len(obstacles + keep)
 
 
-def posterior_costs(repeats: int) -> dict[str, float]:
+def posterior_costs(repeats: int, n: int = 100_000, ve_queries: int = 50) -> dict[str, float]:
     from pgmpy.inference import VariableElimination
 
     model = load_scenario("webots-a").model
@@ -145,9 +148,13 @@ def posterior_costs(repeats: int) -> dict[str, float]:
     evidences = [(0, None, None), (1, 0, None), (0, 1, 1), (None, None, None)]
     codes = [compiled.codes(e) for e in evidences]
     table = compiled.posterior_table
-    n = 100_000
-    lookup = []
-    for _ in range(repeats):
+    posterior = compiled.posterior
+    lookup, public = [], []
+    for _ in range(repeats):  # the public call and the bare index, interleaved
+        start = time.perf_counter()
+        for i in range(n):
+            posterior(evidences[i & 3])
+        public.append((time.perf_counter() - start) / n)
         start = time.perf_counter()
         for i in range(n):
             table[codes[i & 3]]
@@ -156,17 +163,42 @@ def posterior_costs(repeats: int) -> dict[str, float]:
     queries = []
     for e in evidences:
         ev = {names[j]: model.features[j].values[v] for j, v in enumerate(e) if v is not None}
-        for _ in range(50):
+        for _ in range(ve_queries):
             start = time.perf_counter()
             ve.query(["class"], evidence=ev, show_progress=False)
             queries.append(time.perf_counter() - start)
-    return {"lookup_us": statistics.median(lookup) * 1e6, "pgmpy_ve_us": statistics.median(queries) * 1e6}
+    return {
+        "posterior_us": statistics.median(public) * 1e6,
+        "table_index_us": statistics.median(lookup) * 1e6,
+        "pgmpy_ve_us": statistics.median(queries) * 1e6,
+    }
 
 
-def irsim_python() -> Path:
-    py = IRSIM_VENV / "bin" / "python"
-    if not py.exists():
-        subprocess.run([sys.executable, "-m", "venv", str(IRSIM_VENV)], check=True)
+def prepare_venv_dir(venv: Path) -> bool:
+    """Make `venv` a place `python -m venv` can fill; True when a venv with a Python is already there.
+
+    A dangling symlink (say one left over from another checkout) is removed: `python -m venv` would
+    stop on it with Errno 17. A symlink to an existing directory is used as it is; an existing directory
+    without `bin/python` is filled in place; a file in the way is refused, naming it.
+    """
+    if venv.is_symlink() and not venv.exists():
+        print(f"bench_sim: removing the dangling symlink {venv} -> {os.readlink(venv)}", file=sys.stderr)
+        venv.unlink()
+        return False
+    if venv.exists() and not venv.is_dir():
+        raise SystemExit(f"bench_sim: {venv} is a file, not a venv directory; remove it or pass --no-irsim")
+    return (venv / "bin" / "python").exists()
+
+
+def irsim_python(venv: Path = IRSIM_VENV) -> Path:
+    py = venv / "bin" / "python"
+    if not prepare_venv_dir(venv):
+        subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+    installed = subprocess.run(
+        [str(py), "-c", f"import importlib.metadata as m; assert m.version('ir-sim') == '{IRSIM_VERSION}'"],
+        capture_output=True,
+    )
+    if installed.returncode != 0:
         subprocess.run([str(py), "-m", "pip", "install", "-q", f"ir-sim=={IRSIM_VERSION}"], check=True)
     return py
 
@@ -251,22 +283,25 @@ def main() -> int:
     print("scaling (µs per bare step, median):")
     scale: dict = {"targets": {}, "obstacles": {}}
     short = script[:3000]
+    worlds = [("targets", n, with_targets(base, n)) for n in (15, 60, 240)]
+    for factor in (1, 4, 16):
+        sc, count = with_obstacles(base, factor)
+        worlds.append(("obstacles", count, sc))
+    samples: dict = {(kind, size, c): [] for kind, size, _ in worlds for c in ("none", "fog")}
+    for _ in range(args.repeats):  # every size once per repeat, so noise cannot line up with size
+        for kind, size, sc in worlds:
+            for c in ("none", "fog"):
+                samples[(kind, size, c)].append(time_steps(sc, c, short))
+    for kind, size, _ in worlds:
+        scale[kind][size] = {c: 1e6 / statistics.median(samples[(kind, size, c)]) for c in ("none", "fog")}
     for n in (15, 60, 240):
-        sc = with_targets(base, n)
-        scale["targets"][n] = {
-            c: 1e6 / statistics.median(time_steps(sc, c, short) for _ in range(args.repeats))
-            for c in ("none", "fog")
-        }
         print(
             f"  {n:>4} targets: clear {scale['targets'][n]['none']:6.1f}  "
             f"fog {scale['targets'][n]['fog']:6.1f}"
         )
-    for factor in (1, 4, 16):
-        sc, count = with_obstacles(base, factor)
-        scale["obstacles"][count] = {
-            c: 1e6 / statistics.median(time_steps(sc, c, short) for _ in range(args.repeats))
-            for c in ("none", "fog")
-        }
+    for kind, count, sc in worlds:
+        if kind != "obstacles":
+            continue
         edges = len(sc.workspace.edge_arrays()[0])
         print(
             f"  {count:>4} obstacles ({edges} edges): clear {scale['obstacles'][count]['none']:6.1f}  "
@@ -281,12 +316,14 @@ def main() -> int:
     results["scaling_us_per_step"] = scale
 
     post = posterior_costs(args.repeats)
-    post["ratio"] = post["pgmpy_ve_us"] / post["lookup_us"]
+    post["ratio"] = post["pgmpy_ve_us"] / post["posterior_us"]
+    post["ratio_table_index"] = post["pgmpy_ve_us"] / post["table_index_us"]
     results["posterior"] = post
     print(
-        f"posterior P(Y | revealed): table lookup {post['lookup_us']:.3f} µs, "
-        f"pgmpy VE {post['pgmpy_ve_us']:.0f} µs "
-        f"→ {post['ratio']:.0f}× faster"
+        f"posterior P(Y | revealed): CompiledModel.posterior() {post['posterior_us']:.3f} µs, "
+        f"pgmpy VE {post['pgmpy_ve_us']:.0f} µs → {post['ratio']:.0f}× faster "
+        f"(the bare table index, codes precomputed: {post['table_index_us']:.3f} µs, "
+        f"{post['ratio_table_index']:.0f}×)"
     )
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))

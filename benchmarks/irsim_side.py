@@ -16,7 +16,7 @@ lines = [
     f"  height: {world['height']}",
     f"  width: {world['width']}",
     "  step_time: 0.1",
-    "  collision_mode: 'contact'",  # walls stop the robot and it keeps sensing ('stop' freezes it)
+    "  collision_mode: 'contact'",  # the robot keeps driving the script ('stop' freezes it at a touch)
     "robot:",
     "  - kinematics: {name: 'diff'}",
     f"    shape: {{name: 'circle', radius: {world['radius']}}}",
