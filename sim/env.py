@@ -4,9 +4,10 @@
     env = gymnasium.make("TreasureHunt-v0", scenario="webots-a", condition="fog")
     # or, without importing first: gymnasium.make("sim.env:TreasureHunt-v0", ...)
 
-Target slots: slot i < r is the scenario's i-th target; a slot carries data only while the target is
-in view (its id order says nothing about where it is). Slot r holds a detection that matches no target
-(a false alarm, under recognition noise) while one is in view; it can never be read or classified.
+Target slots: slot i < r is the i-th target first sighted in this episode (its place in the file and its
+id say nothing about where it is); a slot not yet given to a target stays empty, and a test on it is
+refused. A slot carries data only while its target is in view. Slot r holds a detection that matches no
+target (a false alarm, under recognition noise) while one is in view; it can never be read or classified.
 
 | observation key | shape | meaning |
 |---|---|---|
@@ -70,7 +71,8 @@ class TreasureHuntEnv(gymnasium.Env):
         probe = Episode(self.scenario, condition, 0, known_map=known_map)  # validates the condition
         task = probe.task
         self._ids = tuple(t.id for t in self.scenario.targets)
-        self._slot = {tid: i for i, tid in enumerate(self._ids)}
+        self._slot: dict[str, int] = {}  # target id -> slot, in order of first sighting (reset() clears it)
+        self._sighted: list[str] = []
         self._classes = self.scenario.model.class_variable.values
         self._features = self.scenario.model.features
         n = len(self._features)
@@ -116,6 +118,9 @@ class TreasureHuntEnv(gymnasium.Env):
         targets[:, 5:] = -1
         self._phantom = None
         for v in obs.visible:
+            if v.id not in self._slot and not v.id.startswith("?"):
+                self._slot[v.id] = len(self._sighted)
+                self._sighted.append(v.id)
             i = self._slot.get(v.id, r)
             if i == r:
                 if self._phantom is not None:
@@ -142,8 +147,9 @@ class TreasureHuntEnv(gymnasium.Env):
         super().reset(seed=seed)
         episode_seed = int(self.np_random.integers(0, 2**31 - 1))
         self._episode = Episode(self.scenario, self.condition, episode_seed, known_map=self.known_map)
+        self._slot, self._sighted = {}, []
         obs = self._episode.reset()
-        self._pose = self._episode.scenario.start_pose
+        self._pose = self._episode.start_pose
         return self._encode(obs), {"episode_seed": episode_seed}
 
     def _decision(self, index: int) -> Observe | Classify | None:
@@ -156,8 +162,10 @@ class TreasureHuntEnv(gymnasium.Env):
         return Classify(self._slot_id(slot), self._classes[cls])
 
     def _slot_id(self, slot: int) -> str:
+        if slot < len(self._sighted):
+            return self._sighted[slot]
         if slot < len(self._ids):
-            return self._ids[slot]
+            return "?unsighted"  # a slot no target has been given yet
         return self._phantom or "?"  # the episode refuses it like any id that is not there
 
     def step(self, action: dict[str, Any]):

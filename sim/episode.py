@@ -17,7 +17,8 @@ money pressure, and an unclassified target with a feature left. `Classify(target
 target that has been detected (been in view) and is not classified yet.
 
 Same scenario + condition + seed + actions ⇒ identical results, bit for bit: the episode's randomness
-comes from one `SeedSequence(seed)` split into independent streams (world, odometry, recognition).
+comes from one `SeedSequence(seed)` split into independent streams (world, odometry, recognition, and
+the start pose when the scenario has a `start_region`; `episode.start_pose` is the pose of this reset).
 """
 
 from __future__ import annotations
@@ -108,6 +109,7 @@ class Episode:
         self.condition = Condition.parse(condition) if isinstance(condition, str) else condition
         self.seed = int(seed)
         self.known_map = known_map
+        self.start_pose = scenario.start_pose  # reset() draws it when the scenario has a start_region
         self.resolved: ResolvedCondition = self.condition.resolve(scenario)
         self.sensors = EffectiveSensors.under(
             scenario.sensors.passive,
@@ -152,13 +154,26 @@ class Episode:
     # --------------------------------------------------------------------------------------------
     def reset(self) -> Observation:
         """Draw the hidden world from the seed, place the agent at the start, return the first observation."""
-        world_ss, odometry_ss, recognition_ss = np.random.SeedSequence(self.seed).spawn(3)
+        # A fourth child stream for the start region: spawn(4)[:3] are the same three streams as before.
+        world_ss, odometry_ss, recognition_ss, start_ss = np.random.SeedSequence(self.seed).spawn(4)
         self.truth = self._draw_targets(np.random.Generator(np.random.PCG64(world_ss)))
         self._odometry_rng = np.random.Generator(np.random.PCG64(odometry_ss))
         self._recognition_rng = np.random.Generator(np.random.PCG64(recognition_ss))
         sc = self.scenario
-        self._dynamics = Dynamics(sc.workspace, sc.agent, sc.start_pose, sc.dt_s)
-        self._pose = tuple(float(v) for v in sc.start_pose)
+        self.start_pose = sc.start_pose
+        if sc.start_region is not None:
+            drawn = sc.start_region.draw(
+                sc.workspace, sc.agent.radius_m, np.random.Generator(np.random.PCG64(start_ss))
+            )
+            if drawn is None:
+                raise ValueError(
+                    f"{sc.source}: agent.start_region: seed {self.seed} found no admissible start in "
+                    f"{sc.start_region.MAX_TRIES} tries (inside the region, clear of obstacles by the "
+                    f"agent's radius {sc.agent.radius_m} m)"
+                )
+            self.start_pose = drawn
+        self._dynamics = Dynamics(sc.workspace, sc.agent, self.start_pose, sc.dt_s)
+        self._pose = tuple(float(v) for v in self.start_pose)
         self._odometry = (0.0, 0.0, 0.0)
         self._k = 0
         self._spent = 0

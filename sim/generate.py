@@ -2,7 +2,8 @@
 
 Everything here returns scenario dictionaries in the JSON form of `sim.scenario` (no file I/O); load
 them with `sim.scenario.parse_scenario`. The generator retries target placement until every target is
-observable from reachable free space (`sim.scenario.reachability_report`).
+observable from reachable free space (`sim.scenario.reachability_report`). Target ids are shuffled
+with a fixed seed (`scenario_dict`'s `id_seed`; the generator's own seed), never in placement order.
 """
 
 from __future__ import annotations
@@ -130,7 +131,12 @@ def scenario_dict(
     aliases: Sequence[str] = (),
     body: dict[str, float] | None = None,
     extra: dict[str, Any] | None = None,
+    id_seed: int = 0,
 ) -> dict[str, Any]:
+    """The completed JSON form of a world. Targets keep the order of `targets`, but their ids `t01`… are
+    shuffled with `id_seed` (a fixed seed, drawn apart from any placement), so an id does not say in which
+    room or in which placement order a target lies."""
+    order = np.random.default_rng(id_seed).permutation(len(targets))
     data: dict[str, Any] = {
         "format": "treasurehunt-scenario/1",
         "id": scenario_id,
@@ -149,7 +155,10 @@ def scenario_dict(
             "budget": len(targets) if budget is None else budget,
         },
         "model": default_model_spec(),
-        "targets": [{"id": f"t{i + 1:02d}", "position_m": [x, y]} for i, (x, y) in enumerate(targets)],
+        "targets": [
+            {"id": f"t{int(k) + 1:02d}", "position_m": [x, y]}
+            for k, (x, y) in zip(order, targets, strict=True)
+        ],
     }
     data.update(extra or {})
     # Write every default out, so that the file says what it means.
@@ -248,6 +257,7 @@ def generate_rooms_and_corridors(
             obstacles,
             positions,
             start,
+            id_seed=seed,
         )
         if not reachability_report(parse_scenario(data, data["id"])):
             return data

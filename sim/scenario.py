@@ -35,6 +35,7 @@ from sim.world import (
     Scenario,
     SectorSpec,
     Sensors,
+    StartRegion,
     TargetSpec,
     Workspace,
 )
@@ -213,7 +214,15 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
     workspace = Workspace(width_m, height_m, tuple(obstacles))
 
     ag = top.child("agent", {})
-    ag.only("kind", "radius_m", "max_speed_mps", "max_turn_rate_radps", "eye_height_m", "start_pose")
+    ag.only(
+        "kind",
+        "radius_m",
+        "max_speed_mps",
+        "max_turn_rate_radps",
+        "eye_height_m",
+        "start_pose",
+        "start_region",
+    )
     kind = ag.text("kind", "robot")
     if kind not in AGENT_DEFAULTS:
         raise ag.fail("kind", f"must be one of {sorted(AGENT_DEFAULTS)}, got {kind!r}")
@@ -238,6 +247,17 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
         depth_rays=se.integer("depth_rays", 100, minimum=1),
         odometry_noise=_odometry(se.child("odometry_noise", {})),
     )
+    # S_I must lie inside S_P (the episode counts a target visible if it is in either). Both sectors share
+    # the apex and heading and fog cuts both to the same radius, so this holds under fog as well.
+    p_s, a_s = sensors.passive, sensors.active
+    if a_s.radius_m > p_s.radius_m or a_s.angle_rad > p_s.angle_rad:
+        raise se.fail(
+            "active",
+            f"S_I (radius_m {a_s.radius_m:g}, angle_deg {math.degrees(a_s.angle_rad):g}) must lie inside "
+            f"S_P = sensors.passive (radius_m {p_s.radius_m:g}, angle_deg {math.degrees(p_s.angle_rad):g}): "
+            "sensors.active.radius_m <= sensors.passive.radius_m and "
+            "sensors.active.angle_deg <= sensors.passive.angle_deg",
+        )
 
     li = top.child("limits", {})
     li.only("horizon_s", "time_pressure_horizon_s", "budget")
@@ -285,6 +305,7 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
             f"start ({sx}, {sy}) is {clearance:.3f} m from a wall, less than the agent's "
             f"radius {agent.radius_m} m",
         )
+    start_region = _start_region(ag, workspace, agent) if "start_region" in ag.data else None
 
     normal = scenario_to_json_dict(
         scenario_id,
@@ -299,6 +320,7 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
         recognition,
         model,
         targets,
+        start_region,
     )
     return Scenario(
         id=scenario_id,
@@ -314,7 +336,66 @@ def parse_scenario(data: Any, source: str = "<scenario>") -> Scenario:
         dt_s=dt_s,
         content_hash=content_hash(normal),
         source=source,
+        start_region=start_region,
     )
+
+
+def _start_region(ag: _Field, workspace: Workspace, agent: AgentBody) -> StartRegion:
+    rg = ag.child("start_region")
+    rg.only("box_m", "polygon_m", "theta_deg")
+    if ("box_m" in rg.data) == ("polygon_m" in rg.data):
+        raise rg.fail(
+            None,
+            "needs exactly one of box_m [x_min, y_min, x_max, y_max] or polygon_m [[x, y], ...], "
+            f"got {sorted(k for k in rg.data if k != 'theta_deg')}",
+        )
+    if "box_m" in rg.data:
+        raw = rg.data["box_m"]
+        if not (
+            isinstance(raw, list)
+            and len(raw) == 4
+            and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in raw)
+            and raw[0] < raw[2]
+            and raw[1] < raw[3]
+        ):
+            raise rg.fail(
+                "box_m",
+                f"must be [x_min, y_min, x_max, y_max] with x_min < x_max, y_min < y_max, got {raw!r}",
+            )
+        x0, y0, x1, y1 = (float(v) for v in raw)
+        points = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+        key = "box_m"
+    else:
+        raw = rg.data["polygon_m"]
+        if not isinstance(raw, list) or len(raw) < 3:
+            raise rg.fail("polygon_m", f"needs at least 3 [x, y] vertices, got {raw!r}")
+        points = [
+            _Field(rg.source, f"{rg.path}.polygon_m", {str(j): v for j, v in enumerate(raw)}).point(str(j))
+            for j in range(len(raw))
+        ]
+        key = "polygon_m"
+    _check_polygon(rg, "start_region", points, workspace.width_m, workspace.height_m, key=key, what="region")
+    theta = rg.data.get("theta_deg", [-180.0, 180.0])
+    if not (
+        isinstance(theta, list)
+        and len(theta) == 2
+        and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in theta)
+        and theta[0] <= theta[1] <= theta[0] + 360
+    ):
+        raise rg.fail(
+            "theta_deg", f"must be [min, max] in degrees with min <= max <= min + 360, got {theta!r}"
+        )
+    region = StartRegion(tuple(points), math.radians(theta[0]), math.radians(theta[1]))
+    # The episode draws with up to MAX_TRIES candidates; a region that gives nothing to a fixed probe of
+    # as many is refused here rather than in the middle of a run.
+    if region.draw(workspace, agent.radius_m, np.random.default_rng(0)) is None:
+        raise rg.fail(
+            key,
+            f"no admissible start in {StartRegion.MAX_TRIES} random tries: the region needs points inside "
+            f"the workspace, outside every obstacle and at least the agent's radius {agent.radius_m} m "
+            "from every wall",
+        )
+    return region
 
 
 def _sector(f: _Field, radius_m: float, angle_deg: float) -> SectorSpec:
@@ -335,12 +416,19 @@ def _odometry(f: _Field) -> OdometryNoise:
 
 
 def _check_polygon(
-    o: _Field, oid: str, points: list[tuple[float, float]], width_m: float, height_m: float
+    o: _Field,
+    oid: str,
+    points: list[tuple[float, float]],
+    width_m: float,
+    height_m: float,
+    *,
+    key: str = "vertices_m",
+    what: str = "obstacle",
 ) -> None:
     for x, y in points:
         if not (0 <= x <= width_m and 0 <= y <= height_m):
             raise o.fail(
-                "vertices_m",
+                key,
                 f"vertex ({x}, {y}) of {oid!r} is outside the workspace [0, {width_m}] × [0, {height_m}]",
             )
     arr = np.array(points)
@@ -351,20 +439,57 @@ def _check_polygon(
     for i in range(n):
         for j in range(i + 2, n):
             if (i, j) != (0, n - 1) and hits[i, j]:
-                raise o.fail("vertices_m", f"obstacle {oid!r} is self-intersecting (edges {i} and {j} cross)")
+                raise o.fail(key, f"{what} {oid!r} is self-intersecting (edges {i} and {j} cross)")
     area2 = float(np.sum(arr[:, 0] * np.roll(arr[:, 1], -1) - np.roll(arr[:, 0], -1) * arr[:, 1]))
     if abs(area2) < 1e-12:
-        raise o.fail("vertices_m", f"obstacle {oid!r} has zero area")
+        raise o.fail(key, f"{what} {oid!r} has zero area")
 
 
 def _targets(top: _Field, workspace: Workspace, model: MeasurementModel) -> tuple[TargetSpec, ...]:
     raw_list = top.data.get("targets")
     if not isinstance(raw_list, list) or not raw_list:
         raise top.fail("targets", f"must be a non-empty list, got {raw_list!r}")
+    targets: list[TargetSpec] = []
+    placed: list[tuple[str, float, float]] = []  # (id, x, y) of every target whose position is valid
+    first_error: ScenarioError | None = None
+    try:
+        _target_fields(top, raw_list, workspace, model, placed, targets)
+    except ScenarioError as exc:
+        first_error = exc
+    # Inside an obstacle: one vectorised test per obstacle, and the lowest index reported first, before
+    # any later problem, as if each target had been checked in turn (a file of 10⁶ targets loads in
+    # seconds, not hours).
+    first_index = len(placed) if first_error is not None else len(raw_list)
+    if placed:
+        xy = np.array([[x, y] for _, x, y in placed])
+        for o in workspace.obstacles:
+            poly = o.array()
+            lo, hi = poly.min(axis=0), poly.max(axis=0)
+            box = np.flatnonzero(np.all((xy >= lo) & (xy <= hi), axis=1))
+            hit = box[points_in_polygon(xy[box], poly)] if len(box) else box
+            if len(hit) and int(hit[0]) < first_index:
+                first_index = int(hit[0])
+                tid, x, y = placed[first_index]
+                first_error = _Field(top.source, f"targets[{first_index}]", {}).fail(
+                    "position_m", f"target {tid!r} at ({x}, {y}) lies inside obstacle {o.id!r}"
+                )
+    if first_error is not None:
+        raise first_error
+    return tuple(targets)
+
+
+def _target_fields(
+    top: _Field,
+    raw_list: list[Any],
+    workspace: Workspace,
+    model: MeasurementModel,
+    placed: list[tuple[str, float, float]],
+    targets: list[TargetSpec],
+) -> None:
+    """Everything about each target but the obstacles, in file order; appends to `placed` once a
+    target's position is read and to `targets` once the whole target is."""
     feature_by_name = {f.name: f for f in model.features}
-    targets = []
     seen: set[str] = set()
-    polygons = [(o.id, o.array()) for o in workspace.obstacles]
     for i, raw in enumerate(raw_list):
         if not isinstance(raw, Mapping):
             raise top.fail(f"targets[{i}]", f"must be an object, got {raw!r}")
@@ -383,9 +508,7 @@ def _targets(top: _Field, workspace: Workspace, model: MeasurementModel) -> tupl
                 f"target {tid!r} at ({x}, {y}) is outside the workspace "
                 f"[0, {workspace.width_m}] × [0, {workspace.height_m}]",
             )
-        for oid, poly in polygons:
-            if points_in_polygon([[x, y]], poly)[0]:
-                raise t.fail("position_m", f"target {tid!r} at ({x}, {y}) lies inside obstacle {oid!r}")
+        placed.append((tid, x, y))
         class_value = raw.get("class")
         if class_value is not None and class_value not in model.class_variable.values:
             raise t.fail(
@@ -411,7 +534,6 @@ def _targets(top: _Field, workspace: Workspace, model: MeasurementModel) -> tupl
                 )
             fixed.append((name, value))
         targets.append(TargetSpec(tid, x, y, class_value, tuple(fixed)))
-    return tuple(targets)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -428,8 +550,10 @@ def scenario_to_json_dict(
     recognition: Recognition,
     model: MeasurementModel,
     targets: tuple[TargetSpec, ...],
+    start_region: StartRegion | None = None,
 ) -> dict[str, Any]:
-    """The completed JSON form (every default written out)."""
+    """The completed JSON form (every default written out; `start_region` only when there is one, so
+    files without it keep their hash)."""
 
     def target(t: TargetSpec) -> dict[str, Any]:
         out: dict[str, Any] = {"id": t.id, "position_m": [t.x_m, t.y_m]}
@@ -463,6 +587,19 @@ def scenario_to_json_dict(
                 "y_m": start_pose[1],
                 "theta_deg": round(math.degrees(start_pose[2]), 9),
             },
+            **(
+                {
+                    "start_region": {
+                        "polygon_m": [list(v) for v in start_region.vertices_m],
+                        "theta_deg": [
+                            round(math.degrees(start_region.theta_min_rad), 9),
+                            round(math.degrees(start_region.theta_max_rad), 9),
+                        ],
+                    }
+                }
+                if start_region is not None
+                else {}
+            ),
         },
         "sensors": {
             "passive": {
@@ -511,6 +648,7 @@ def scenario_json(scenario: Scenario, aliases: list[str] | None = None) -> dict[
         scenario.recognition,
         scenario.model,
         scenario.targets,
+        scenario.start_region,
     )
 
 
@@ -568,58 +706,124 @@ def _read_json(text: str, source: str) -> Any:
 
 
 # ------------------------------------------------------------------------------------------------
+#: The reachability check rasterises free space at 0.1 m, coarser only when that would take more cells
+#: than this (a 500 m × 500 m world at 0.1 m); docs/scenarios.md states the limit.
+MAX_REACHABILITY_CELLS = 25_000_000
+REACHABILITY_CELL_M = 0.1
+
+
+def reachability_cell_m(workspace: Workspace, cell_m: float = REACHABILITY_CELL_M) -> float:
+    """The grid pitch the reachability check uses: `cell_m`, or coarser so the grid has at most
+    MAX_REACHABILITY_CELLS cells (rounded up to a whole centimetre)."""
+    cells = math.ceil(workspace.width_m / cell_m) * math.ceil(workspace.height_m / cell_m)
+    if cells <= MAX_REACHABILITY_CELLS:
+        return cell_m
+    coarse = math.ceil(100 * math.sqrt(workspace.width_m * workspace.height_m / MAX_REACHABILITY_CELLS))
+    while math.ceil(workspace.width_m * 100 / coarse) * math.ceil(workspace.height_m * 100 / coarse) > (
+        MAX_REACHABILITY_CELLS
+    ):
+        coarse += 1
+    return coarse / 100
+
+
+def _free_cells(scenario: Scenario, cell_m: float, nx: int, ny: int) -> np.ndarray:
+    """(nx, ny) bools: the cell centre is outside every obstacle and at least the agent's radius from
+    every edge. Each edge and polygon is tested only against the cells of its bounding box (grown by
+    the radius), so the work is the grid plus the edges' footprints, never grid × edges."""
+    ws = scenario.workspace
+    r = scenario.agent.radius_m
+    free = np.ones((nx, ny), dtype=bool)
+
+    def window(lo_x: float, hi_x: float, lo_y: float, hi_y: float) -> tuple[slice, slice, np.ndarray]:
+        i0, i1 = max(0, math.floor(lo_x / cell_m - 0.5)), min(nx, math.ceil(hi_x / cell_m + 0.5))
+        j0, j1 = max(0, math.floor(lo_y / cell_m - 0.5)), min(ny, math.ceil(hi_y / cell_m + 0.5))
+        gx, gy = np.meshgrid(
+            (np.arange(i0, i1) + 0.5) * cell_m, (np.arange(j0, j1) + 0.5) * cell_m, indexing="ij"
+        )
+        return slice(i0, i1), slice(j0, j1), np.stack([gx.ravel(), gy.ravel()], axis=1)
+
+    a, b = ws.edge_arrays()
+    for e in range(len(a)):
+        (ax, ay), (bx, by) = a[e], b[e]
+        # long edges (the boundary walls) in pieces, so a diagonal wall's box stays thin
+        pieces = max(1, math.ceil(math.hypot(bx - ax, by - ay) / max(64 * cell_m, 4 * r)))
+        for k in range(pieces):
+            p0 = (ax + (bx - ax) * k / pieces, ay + (by - ay) * k / pieces)
+            p1 = (ax + (bx - ax) * (k + 1) / pieces, ay + (by - ay) * (k + 1) / pieces)
+            sx, sy, pts = window(
+                min(p0[0], p1[0]) - r, max(p0[0], p1[0]) + r, min(p0[1], p1[1]) - r, max(p0[1], p1[1]) + r
+            )
+            if len(pts):
+                near = point_segment_distance(pts, a[e : e + 1], b[e : e + 1])[:, 0] < r
+                free[sx, sy] &= ~near.reshape(free[sx, sy].shape)
+    for poly in ws.polygons():
+        lo, hi = poly.min(axis=0), poly.max(axis=0)
+        sx, sy, pts = window(lo[0], hi[0], lo[1], hi[1])
+        if len(pts):
+            free[sx, sy] &= ~points_in_polygon(pts, poly).reshape(free[sx, sy].shape)
+    return free
+
+
 def reachability_report(
-    scenario: Scenario, *, active_radius_m: float | None = None, cell_m: float = 0.1
+    scenario: Scenario, *, active_radius_m: float | None = None, cell_m: float = REACHABILITY_CELL_M
 ) -> list[str]:
     """Ids of targets that no reachable pose can observe (within the S_I radius, with line of sight).
 
-    Free space is rasterised at `cell_m`, inflated by the agent's radius and flood-filled from the start;
-    a target counts as observable if some reachable cell centre lies within `active_radius_m` (the
-    fogged S_I radius by default, the hardest case) and sees it. The agent can always turn to face it.
+    Free space is rasterised at `cell_m` (coarser for worlds beyond MAX_REACHABILITY_CELLS, see
+    `reachability_cell_m`), inflated by the agent's radius and flood-filled from the start; a target
+    counts as observable if some reachable cell centre lies within `active_radius_m` (the fogged S_I
+    radius by default, the hardest case) and sees it. The agent can always turn to face it.
+
+    The work is linear in the grid and in the targets: each target looks only at the cells of its own
+    disk, nearest first, and stops at the first that sees it.
     """
+    from scipy import ndimage
+
     ws = scenario.workspace
     r_i = (
         active_radius_m
         if active_radius_m is not None
         else min(scenario.sensors.active.radius_m, scenario.sensors.fog_radius_m)
     )
+    cell_m = reachability_cell_m(ws, cell_m)
     nx, ny = math.ceil(ws.width_m / cell_m), math.ceil(ws.height_m / cell_m)
-    xs = (np.arange(nx) + 0.5) * cell_m
-    ys = (np.arange(ny) + 0.5) * cell_m
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    cells = np.stack([gx.ravel(), gy.ravel()], axis=1)
-    a, b = ws.edge_arrays()
-    clear = np.ones(len(cells), dtype=bool)
-    for start in range(0, len(cells), 4096):
-        chunk = cells[start : start + 4096]
-        clear[start : start + 4096] = (
-            point_segment_distance(chunk, a, b).min(axis=1) >= scenario.agent.radius_m
-        )
-    for poly in ws.polygons():
-        clear &= ~points_in_polygon(cells, poly)
-    free = clear.reshape(nx, ny)
+    free = _free_cells(scenario, cell_m, nx, ny)
     sx, sy = scenario.start_pose[0], scenario.start_pose[1]
+    si, sj = min(int(sx / cell_m), nx - 1), min(int(sy / cell_m), ny - 1)
     reach = np.zeros_like(free)
-    reach[min(int(sx / cell_m), nx - 1), min(int(sy / cell_m), ny - 1)] = True
-    reach &= free
-    while True:
-        grown = reach.copy()
-        grown[1:, :] |= reach[:-1, :]
-        grown[:-1, :] |= reach[1:, :]
-        grown[:, 1:] |= reach[:, :-1]
-        grown[:, :-1] |= reach[:, 1:]
-        grown &= free
-        if np.array_equal(grown, reach):
-            break
-        reach = grown
-    reachable = cells[reach.ravel()]
-    unreachable = []
-    for t in scenario.targets:
-        near = reachable[np.hypot(reachable[:, 0] - t.x_m, reachable[:, 1] - t.y_m) <= r_i]
-        if len(near) == 0:
-            unreachable.append(t.id)
-            continue
-        blocked = segments_hit_edges(near, np.repeat([[t.x_m, t.y_m]], len(near), 0), a, b).any(axis=1)
-        if blocked.all():
-            unreachable.append(t.id)
-    return unreachable
+    if free[si, sj]:
+        labels, _ = ndimage.label(free)  # 4-connected, as the flood fill moves
+        reach = labels == labels[si, sj]
+        del labels
+    a, b = ws.edge_arrays()
+
+    # Cell offsets around a target's own cell that can hold a centre within r_i, nearest first.
+    k = math.ceil(r_i / cell_m) + 1
+    di, dj = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
+    order = np.argsort(np.hypot(di, dj).ravel(), kind="stable")
+    di, dj = di.ravel()[order], dj.ravel()[order]
+
+    tx = np.array([t.x_m for t in scenario.targets])
+    ty = np.array([t.y_m for t in scenario.targets])
+    observable = np.zeros(len(tx), dtype=bool)
+    for start in range(0, len(tx), 4096):
+        x, y = tx[start : start + 4096], ty[start : start + 4096]
+        ci = np.floor(x / cell_m).astype(np.int64)[:, None] + di[None, :]
+        cj = np.floor(y / cell_m).astype(np.int64)[:, None] + dj[None, :]
+        inside = (ci >= 0) & (ci < nx) & (cj >= 0) & (cj < ny)
+        ci, cj = np.where(inside, ci, 0), np.where(inside, cj, 0)
+        px, py = (ci + 0.5) * cell_m, (cj + 0.5) * cell_m
+        cand = inside & reach[ci, cj] & (np.hypot(px - x[:, None], py - y[:, None]) <= r_i)
+        seen = np.zeros(len(x), dtype=bool)
+        last = np.where(cand.any(axis=1), cand.shape[1] - 1 - np.argmax(cand[:, ::-1], axis=1), -1)
+        for col in range(cand.shape[1]):
+            if not (~seen & (last >= col)).any():
+                break
+            rows = np.flatnonzero(cand[:, col] & ~seen)
+            if len(rows) == 0:
+                continue
+            p = np.stack([px[rows, col], py[rows, col]], axis=1)
+            q = np.stack([x[rows], y[rows]], axis=1)
+            seen[rows[~segments_hit_edges(p, q, a, b).any(axis=1)]] = True
+        observable[start : start + 4096] = seen
+    return [t.id for t, ok in zip(scenario.targets, observable, strict=True) if not ok]

@@ -1,8 +1,10 @@
 """The treasure-hunt world as frozen data: workspace, obstacles, targets, agent body, sensors, limits.
 
 A `Scenario` is what a scenario file describes (see `sim.scenario` for loading and validation, and
-docs/scenarios.md for the format). Hidden target classes and features are not part of it unless the
-file fixes them: an episode draws them from the scenario's measurement model with its seed.
+docs/scenarios.md for the format); an optional `StartRegion` has each episode draw its start pose from
+its seed instead of starting at the fixed `start_pose`. Hidden target classes and features are not part
+of it unless the file fixes them: an episode draws them from the scenario's measurement model with its
+seed.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.geometry import edges_of
+from sim.geometry import edges_of, point_segment_distance, points_in_polygon
 from sim.model import MeasurementModel
 
 
@@ -129,6 +131,42 @@ class Limits:
     budget: int
 
 
+@dataclass(frozen=True, slots=True)
+class StartRegion:
+    """Where an episode's start pose is drawn from its seed: a simple polygon (a box is four vertices) and
+    a heading range [theta_min_rad, theta_max_rad]. A drawn position is inside the polygon, outside every
+    obstacle and at least the body's radius from every edge; `draw` gives up after MAX_TRIES candidates."""
+
+    vertices_m: tuple[tuple[float, float], ...]
+    theta_min_rad: float
+    theta_max_rad: float
+
+    MAX_TRIES = 10_000
+
+    def clear_points(self, workspace: Workspace, radius_m: float, points_m: np.ndarray) -> np.ndarray:
+        """Which of `points_m` (N, 2) are admissible start positions."""
+        ok = points_in_polygon(points_m, np.array(self.vertices_m))
+        for poly in workspace.polygons():
+            ok &= ~points_in_polygon(points_m, poly)
+        a, b = workspace.edge_arrays()
+        return ok & (point_segment_distance(points_m, a, b).min(axis=1) >= radius_m)
+
+    def draw(
+        self, workspace: Workspace, radius_m: float, rng: np.random.Generator
+    ) -> tuple[float, float, float] | None:
+        """A start pose (x, y, θ) drawn from `rng`, or None if MAX_TRIES candidates were all refused."""
+        v = np.array(self.vertices_m)
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        for _ in range(self.MAX_TRIES // 100):
+            pts = lo + (hi - lo) * rng.random((100, 2))
+            ok = np.flatnonzero(self.clear_points(workspace, radius_m, pts))
+            if len(ok):
+                x, y = pts[ok[0]]
+                theta = self.theta_min_rad + (self.theta_max_rad - self.theta_min_rad) * rng.random()
+                return float(x), float(y), float(theta)
+        return None
+
+
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A validated scenario. `content_hash` is the sha256 of its canonical JSON form."""
@@ -146,6 +184,7 @@ class Scenario:
     dt_s: float
     content_hash: str
     source: str  # where it was loaded from, for messages
+    start_region: StartRegion | None = None  # None: every episode starts at start_pose
 
     @property
     def n_targets(self) -> int:

@@ -104,7 +104,7 @@ class Lane:
         if sink is not None:
             sink.write(header)
         self.metrics = MetricsAccumulator(header)
-        self.pose = self.episode.scenario.start_pose
+        self.pose = self.episode.start_pose  # drawn by reset() when the scenario has a start region
         self.prev_pose = self.pose  # the pose one step earlier: the view interpolates between the two
         self.mode: str | None = None
         self.done = False

@@ -58,3 +58,28 @@ def test_false_alarms_take_the_last_slot_and_are_refused():
         if terminated or truncated:
             break
     assert seen > 0 and refused == 300  # lab-1 has false alarms at 1 % per step; reading one always fails
+
+
+@pytest.mark.parametrize("scenario", ["webots-a-15", "matlab-3", "human-study"])
+def test_slots_follow_first_sighting_not_the_file(scenario):
+    # the slots ever used are always 0..m-1, taken in the order the targets first come into view
+    env = sim.env.TreasureHuntEnv(scenario, "none")
+    for seed in (0, 1):
+        obs, _ = env.reset(seed=seed)
+        r = obs["targets"].shape[0] - 1
+        used: list[int] = []
+        for _ in range(600):
+            for i in np.flatnonzero(obs["targets"][:r, 0]):
+                if int(i) not in used:
+                    used.append(int(i))
+            assert sorted(used) == list(range(len(used)))
+            assert used == list(range(len(used)))  # first sighting takes the next free slot
+            obs, _, terminated, truncated, _ = env.step({"motion": np.array([0.45, 0.3]), "test": 0})
+            if terminated or truncated:
+                break
+        assert len(used) >= 2
+        assert used == list(range(len(used)))
+    # a slot no target has been given yet cannot be read
+    env.reset(seed=0)
+    _, _, _, _, info = env.step({"motion": np.array([0.0, 0.0]), "test": r})
+    assert info["outcome"] is not None and not info["outcome"].accepted

@@ -1,7 +1,7 @@
 import pytest
 
 from sim.generate import generate_rooms_and_corridors, wall
-from sim.scenario import parse_scenario, reachability_report
+from sim.scenario import load_scenario, parse_scenario, reachability_report
 
 
 def test_wall_with_doors_leaves_gaps():
@@ -26,3 +26,18 @@ def test_generated_worlds_are_valid_and_observable(seed, rows, cols, n):
 def test_generator_rejects_bad_arguments():
     with pytest.raises(ValueError, match="rows and cols must be >= 1, got rows=0, cols=2"):
         generate_rooms_and_corridors(0, 5, rows=0, cols=2)
+
+
+def test_target_ids_are_shuffled_with_the_seed():
+    a = generate_rooms_and_corridors(3, 12)
+    ids = [t["id"] for t in a["targets"]]
+    assert sorted(ids) == [f"t{i:02d}" for i in range(1, 13)]
+    assert ids != sorted(ids)  # an id says nothing of the placement order (round-robin over rooms)
+    assert ids == [t["id"] for t in generate_rooms_and_corridors(3, 12)["targets"]]
+
+
+@pytest.mark.parametrize("name", ["webots-a-15", "webots-b-15", "matlab-1", "human-study"])
+def test_shipped_robot_world_ids_are_not_in_design_order(name):
+    ids = [t.id for t in load_scenario(name).targets]
+    assert sorted(ids) == [f"t{i:02d}" for i in range(1, len(ids) + 1)]
+    assert ids != sorted(ids)

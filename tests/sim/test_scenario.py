@@ -224,3 +224,27 @@ def test_unobservable_target_is_reported():
     ]
     sc = parse_scenario(scenario_data(targets=((2.0, 1.0), (4.0, 2.0)), obstacles=walls), "sealed.json")
     assert reachability_report(sc) == ["t2"]
+
+
+@pytest.mark.parametrize(
+    ("active", "passive"),
+    [({"radius_m": 6.0}, {}), ({"angle_deg": 120.0}, {}), ({}, {"radius_m": 1.0}), ({}, {"angle_deg": 45.0})],
+)
+def test_active_sector_outside_the_passive_one_is_refused(active, passive):
+    # a target in S_I but outside S_P would count as visible: refused, naming both fields
+    def m(d):
+        d.setdefault("sensors", {})["active"] = active
+        d["sensors"]["passive"] = passive
+
+    bad(
+        m,
+        r"^my-world\.json: sensors\.active: S_I \(radius_m .*\) must lie inside S_P = sensors\.passive "
+        r"\(radius_m .*\): sensors\.active\.radius_m <= sensors\.passive\.radius_m and "
+        r"sensors\.active\.angle_deg <= sensors\.passive\.angle_deg$",
+    )
+
+
+def test_active_sector_equal_to_the_passive_one_is_accepted():
+    data = scenario_data(targets=((2.0, 1.0),))
+    data["sensors"] = {"active": {"radius_m": 5.0, "angle_deg": 90.0}, "passive": {"radius_m": 5.0}}
+    parse_scenario(data, "ok.json")
