@@ -8,15 +8,28 @@
 | run the chunks serially, on a process pool, or on a Dask cluster | `execute` (calls `run_chunk`) |
 | per scenario × strategy × condition: n, mean, s.d., 95 % CI (Student t) | `summarise` |
 | runs.csv, summary.csv, summary.json | `write_runs_csv`, `write_summary_csv`, `write_summary_json` |
+| the journal: the plan, each episode as it ends (resume) | `plan_record`, `journal_line`, `read_journal` |
 
 One task per episode costs Dask about twice the time of a process pool (DESIGN.md §9); with chunks both
 are equal. Jobs carry the loaded `Scenario` and the strategy's parameter instance rather than names and
 paths, so a worker never re-loads a scenario (pickling a chunk pickles its shared scenario once) and a
 remote Dask worker needs no access to the files. No module keeps state: nothing is cached across chunks.
 
+Per-mode time shares: each episode's row has `mode_share_<mode>`, the fraction of its steps whose step
+row has that `mode` label (e.g. AdaptiveSwitch's wall-follow, area-coverage, random-walk, interact,
+pursue); steps without a label count in none, so an episode's shares sum to at most 1. The columns of a
+batch are fixed by its results: the union of the modes seen, sorted, after the metrics (`run_columns`);
+an episode that never used a mode has 0.0 there (a failed one, nothing). The summary gives each of them
+the statistics of a metric (`summary_columns`).
+
 Results are the same rows whatever the executor, the number of workers or the chunk size (sorted by job
 index; only `wall_time_s` differs between runs). An episode that raises gives a row with `error` set and
 no metrics, and the batch goes on.
+
+The journal (`episodes.jsonl`, JSON Lines) is written before the first episode and appended to, one line per
+finished episode (its row, trajectory and traceback), as each chunk finishes: a crash, a kill or Ctrl-C keeps
+every finished episode, and a resumed batch runs only the jobs the journal lacks. Its rows read back as the
+very same values (floats as repr), so a resumed batch gives the rows of an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -56,6 +69,7 @@ RUN_COLUMNS = (
 # Numeric columns summarised per group (booleans are counted instead, strings are not summarised).
 SUMMARY_METRICS = (*(m for m in _METRIC_FIELDS if m not in ("n_targets", "end_reason")), "wall_time_s")
 GROUP_COLUMNS = ("scenario", "strategy", "condition")
+MODE_SHARE = "mode_share_"  # + the mode label: a column of runs.csv
 TRAJECTORY_POINTS = 1500  # poses kept for a trajectory figure (downsampled; the last pose always kept)
 
 
@@ -241,6 +255,24 @@ def _trajectory(rows: Sequence[Mapping[str, Any]], points: int) -> Trajectory:
     return Trajectory(keep, ids, tuple(outcome[i] for i in ids))
 
 
+def _mode_shares(steps: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    counts: dict[str, int] = {}
+    for r in steps:
+        if r["mode"] is not None:
+            counts[r["mode"]] = counts.get(r["mode"], 0) + 1
+    return {f"{MODE_SHARE}{m}": counts[m] / len(steps) for m in sorted(counts)}
+
+
+def mode_columns(rows: Iterable[Mapping[str, Any]]) -> list[str]:
+    """The `mode_share_*` columns of these rows: the union of the modes seen, sorted."""
+    return sorted({k for row in rows for k in row if k.startswith(MODE_SHARE)})
+
+
+def run_columns(modes: Sequence[str]) -> tuple[str, ...]:
+    """The columns of runs.csv for a batch whose `mode_columns` are `modes`."""
+    return (*RUN_COLUMNS[:-1], *modes, RUN_COLUMNS[-1])
+
+
 def run_job(job: Job, settings: RunSettings) -> EpisodeResult:
     """Run one episode; any exception becomes an error row (with its traceback kept aside)."""
     from strategies.registry import make_strategy
@@ -255,6 +287,7 @@ def run_job(job: Job, settings: RunSettings) -> EpisodeResult:
         run_episode(episode, strategy, log=rows, max_steps=settings.max_steps)
         # The runner wrote header, steps, end in order: no need for parse_rows' checks and copies.
         metrics = metrics_from_log(EpisodeLog(rows[0], rows[1:-1], rows[-1]))
+        shares = _mode_shares(rows[1:-1])
         trajectory = _trajectory(rows, settings.trajectory_points) if job.trajectory else None
         del rows  # an episode's log is dropped as soon as its metrics are taken
     except Exception as exc:
@@ -262,6 +295,7 @@ def run_job(job: Job, settings: RunSettings) -> EpisodeResult:
         row["wall_time_s"] = time.perf_counter() - start
         return EpisodeResult(job.index, row, None, traceback.format_exc())
     row.update(metrics.as_dict())
+    row.update(shares)
     row["all_classified"] = metrics.N_v == metrics.n_targets
     row["wall_time_s"] = time.perf_counter() - start
     return EpisodeResult(job.index, row, trajectory)
@@ -411,7 +445,10 @@ def student_ci95(values: Sequence[float]) -> dict[str, float | int | None]:
 def summarise(results: Iterable[EpisodeResult]) -> list[dict[str, Any]]:
     """One entry per scenario × strategy × condition, in the order of the results. Failed episodes are
     counted (`n_failed`) and left out of the statistics; a metric that is undefined for an episode (η with
-    D = 0) is left out of that metric's statistics only, so each metric has its own n."""
+    D = 0) is left out of that metric's statistics only, so each metric has its own n. The mode shares of
+    the batch (`mode_columns`) follow the metrics, 0.0 for an episode that never used the mode."""
+    results = list(results)
+    modes = mode_columns(r.row for r in results)
     groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = {}
     for r in results:
         groups.setdefault(tuple(r.row[c] for c in GROUP_COLUMNS), []).append(r.row)
@@ -426,7 +463,11 @@ def summarise(results: Iterable[EpisodeResult]) -> list[dict[str, Any]]:
                 "n_failed": len(rows) - len(ok),
                 "n_all_classified": sum(bool(r["all_classified"]) for r in ok),
                 "metrics": {
-                    m: student_ci95([float(r[m]) for r in ok if r[m] is not None]) for m in SUMMARY_METRICS
+                    **{
+                        m: student_ci95([float(r[m]) for r in ok if r[m] is not None])
+                        for m in SUMMARY_METRICS
+                    },
+                    **{m: student_ci95([float(r.get(m, 0.0)) for r in ok]) for m in modes},
                 },
             }
         )
@@ -471,12 +512,21 @@ def _write_csv(path: Path, columns: Sequence[str], rows: Iterable[Mapping[str, A
             writer.writerow([_csv_value(row.get(c)) for c in columns])
 
 
+def summary_columns(modes: Sequence[str]) -> tuple[str, ...]:
+    """The columns of summary.csv for a batch whose `mode_columns` are `modes`."""
+    return (*SUMMARY_COLUMNS, *(f"{m}_{s}" for m in modes for s in STAT_KEYS))
+
+
 def write_runs_csv(path: Path, results: Iterable[EpisodeResult]) -> None:
-    _write_csv(path, RUN_COLUMNS, (r.row for r in results))
+    rows = [r.row for r in results]
+    modes = mode_columns(rows)
+    filled = ({**dict.fromkeys(modes, 0.0 if r["error"] is None else None), **r} for r in rows)
+    _write_csv(path, run_columns(modes), filled)
 
 
-def write_summary_csv(path: Path, groups: Iterable[Mapping[str, Any]]) -> None:
-    _write_csv(path, SUMMARY_COLUMNS, (_flat(g) for g in groups))
+def write_summary_csv(path: Path, groups: Sequence[Mapping[str, Any]]) -> None:
+    modes = [m for m in (groups[0]["metrics"] if groups else ()) if m.startswith(MODE_SHARE)]
+    _write_csv(path, summary_columns(modes), (_flat(g) for g in groups))
 
 
 def write_summary_json(path: Path, groups: Sequence[Mapping[str, Any]], plan: BatchPlan) -> None:
@@ -500,6 +550,78 @@ def write_errors(path: Path, results: Iterable[EpisodeResult]) -> int:
                     f"{r.traceback or row['error']}\n"
                 )
     return len(failed)
+
+
+JOURNAL = "episodes.jsonl"
+
+
+def plan_record(plan: BatchPlan, max_steps: int | None) -> dict[str, Any]:
+    """What makes the rows of a batch what they are, as plain values: a resumed batch must match it."""
+    from strategies.params import params_to_dict
+
+    return {
+        "scenarios": [sc.id for sc in plan.scenarios],
+        "scenario_hashes": [sc.content_hash for sc in plan.scenarios],
+        "strategies": list(plan.strategies),
+        "conditions": list(plan.conditions),
+        "seeds": list(plan.seeds),
+        "max_steps": max_steps,
+        "params": {
+            name: {"file": file, "values": params_to_dict(inst)} for name, (file, inst) in plan.params.items()
+        },
+        "figures": plan.figures,
+    }
+
+
+def journal_line(result: EpisodeResult) -> str:
+    """One finished episode as a line of the journal."""
+    traj = result.trajectory
+    doc = {
+        "type": "episode",
+        "index": result.index,
+        "row": dict(result.row),
+        "trajectory": None
+        if traj is None
+        else {
+            "poses": traj.poses.tolist(),
+            "target_ids": list(traj.target_ids),
+            "outcomes": list(traj.outcomes),
+        },
+        "traceback": result.traceback,
+    }
+    return json.dumps(doc, separators=(",", ":")) + "\n"
+
+
+def read_journal(path: Path) -> tuple[dict[str, Any], list[EpisodeResult]]:
+    """The plan line and the finished episodes of a journal (the last of each index). A line cut short
+    by a kill is skipped: its episode counts as not run."""
+    plan: dict[str, Any] | None = None
+    results: dict[int, EpisodeResult] = {}
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            try:
+                doc = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if not isinstance(doc, dict):
+                continue
+            if doc.get("type") == "plan" and plan is None:
+                plan = doc
+            elif doc.get("type") == "episode":
+                t = doc["trajectory"]
+                traj = (
+                    None
+                    if t is None
+                    else Trajectory(
+                        np.array(t["poses"], dtype=float).reshape(-1, 3),
+                        tuple(t["target_ids"]),
+                        tuple(t["outcomes"]),
+                    )
+                )
+                results[doc["index"]] = EpisodeResult(doc["index"], doc["row"], traj, doc["traceback"])
+    if plan is None:
+        raise ValueError(f"{path}: not a bench journal (no plan line)")
+    return plan, [results[i] for i in sorted(results)]
 
 
 def _pm(stats: Mapping[str, Any], fmt: str) -> str:

@@ -3,6 +3,10 @@
 Each subcommand lives in `app.commands.<name>` and exposes `add_parser(subparsers)`; the parser sets
 `handler` on the namespace. Command modules import their heavy dependencies inside the handler, so that
 `treasurehunt --help` stays fast.
+
+No user input gives a traceback: a usage error is one line naming the option (exit 2); a `ValueError` or
+`OSError` from a command is one line `treasurehunt: error: ...` (exit 2; TREASUREHUNT_DEBUG=1 re-raises);
+Ctrl-C is one line (exit 130).
 """
 
 from __future__ import annotations
@@ -11,14 +15,22 @@ import argparse
 import os
 import sys
 from importlib import import_module
+from typing import NoReturn
 
 import sim
 
 COMMANDS = ("run", "scenario", "passive", "bench", "serve", "import_cmd", "export_cmd")
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors in one line, without the usage block: `treasurehunt run: error: ... (see --help)`."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="treasurehunt",
         description="Treasure Hunt Lab: satisficing active perception for humans and robots.",
     )
@@ -41,6 +53,11 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"treasurehunt: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        if os.environ.get("TREASUREHUNT_DEBUG"):
+            raise
+        print("treasurehunt: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -10,6 +10,9 @@ the scenario's: `time[=horizon_s]`, `money[=budget]`, `fog[=radius_m]` — e.g. 
 | time  | T = the scenario's `time_pressure_horizon_s` (or the given seconds)             |
 | money | budget R = the scenario's `budget` (or the given integer); J ≤ R is enforced     |
 | fog   | S_P radius cut to the fog radius, S_I capped at it, pose only from odometry     |
+
+A value that is not a number, infinite, negative (zero for time and fog) or a horizon beyond
+`MAX_HORIZON_S` is a `ValueError` that quotes the term and says what is allowed.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from dataclasses import dataclass
 from sim.world import Scenario
 
 TERMS = ("time", "money", "fog")
+MAX_HORIZON_S = 86400.0  # a day: longer horizons are not experiments (and T/dt steps must fit in memory)
 
 
 @dataclass(frozen=True, slots=True)
@@ -40,7 +44,7 @@ class Condition:
             ("fog", self.fog, self.fog_radius_m),
         ):
             if on:
-                parts.append(term if value is None else f"{term}={value:g}")
+                parts.append(term if value is None else f"{term}={_text(value)}")
         return "+".join(parts) or "none"
 
     @classmethod
@@ -61,7 +65,9 @@ class Condition:
             if key in values:
                 raise ValueError(f"condition term {key!r} given twice in {text!r}")
             values[key] = raw or None
-        horizon = _number(values.get("time"), "time", "the horizon in seconds", positive=True)
+        horizon = _number(
+            values.get("time"), "time", "the horizon in seconds", positive=True, maximum=MAX_HORIZON_S
+        )
         budget = _number(values.get("money"), "money", "the budget", integer=True)
         fog = _number(values.get("fog"), "fog", "the fog radius in metres", positive=True)
         return cls(
@@ -90,6 +96,15 @@ class Condition:
         return ResolvedCondition(self.name, horizon, budget, fog)
 
 
+def _text(value: float | int) -> str:
+    """A value as the name writes it: short (120, not 120.0), exact (parses back to the same number), and
+    without a '+' (1e308, not 1e+308), since '+' joins the terms."""
+    if isinstance(value, int):
+        return str(value)
+    short = f"{value:g}"
+    return (short if float(short) == value else repr(value)).replace("e+", "e")
+
+
 @dataclass(frozen=True, slots=True)
 class ResolvedCondition:
     name: str
@@ -99,15 +114,26 @@ class ResolvedCondition:
 
 
 def _number(
-    raw: object, term: str, what: str, *, positive: bool = False, integer: bool = False
+    raw: object,
+    term: str,
+    what: str,
+    *,
+    positive: bool = False,
+    integer: bool = False,
+    maximum: float | None = None,
 ) -> float | None:
     if raw is None:
         return None
+    allowed = f"{'> 0' if positive else '>= 0'}" + (f" and <= {maximum:g}" if maximum is not None else "")
     try:
         value = int(str(raw)) if integer else float(str(raw))
     except ValueError:
         kind = "an integer" if integer else "a number"
-        raise ValueError(f"condition term '{term}={raw}': {what} must be {kind}") from None
-    if not math.isfinite(value) or value < 0 or (positive and value == 0):
-        raise ValueError(f"condition term '{term}={raw}': {what} must be {'> 0' if positive else '>= 0'}")
+        raise ValueError(f"condition term '{term}={raw}': {what} must be {kind} {allowed}") from None
+    if math.isnan(value):
+        raise ValueError(f"condition term '{term}={raw}': {what} is not a number; it must be {allowed}")
+    if math.isinf(value):
+        raise ValueError(f"condition term '{term}={raw}': {what} must be finite and {allowed}")
+    if value < 0 or (positive and value == 0) or (maximum is not None and value > maximum):
+        raise ValueError(f"condition term '{term}={raw}': {what} must be {allowed}")
     return value

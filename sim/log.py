@@ -67,7 +67,7 @@ def header_row(
         },
         "dt_s": sc.dt_s,
         "known_map": episode.known_map,
-        "start_pose": list(sc.start_pose),
+        "start_pose": list(episode.start_pose),  # drawn from the seed under a start_region
         "targets": [
             {
                 "id": t.id,
@@ -199,7 +199,9 @@ def parse_rows(rows: Iterable[Mapping[str, Any]], source: str = "<log>") -> Epis
     """Check the row sequence of one episode and split it into header, steps and end."""
     it: Iterator[Mapping[str, Any]] = iter(rows)
     header = next(it, None)
-    if header is None or header.get("type") != "header":
+    if header is None:
+        raise LogFormatError(f"{source}: empty log (the run wrote nothing)")
+    if header.get("type") != "header":
         raise LogFormatError(f"{source}: line 1: expected a header row, got {header!r:.80}")
     if header.get("schema") != SCHEMA:
         raise LogFormatError(
@@ -225,14 +227,21 @@ def parse_rows(rows: Iterable[Mapping[str, Any]], source: str = "<log>") -> Epis
 
 
 def read_log(path: str | Path) -> EpisodeLog:
-    """Read one episode's JSON Lines log."""
+    """Read one episode's JSON Lines log. A file that is not UTF-8 text, a line that is not a JSON object
+    and an empty file are `LogFormatError`s naming the file (and line); a missing file is `open`'s OSError."""
     rows = []
     with open(path, encoding="utf-8") as f:
-        for line_no, line in enumerate(f, start=1):
-            if not line.strip():
-                continue
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError as exc:
-                raise LogFormatError(f"{path}: line {line_no}: invalid JSON: {exc.msg}") from None
+        try:
+            for line_no, line in enumerate(f, start=1):
+                if not line.strip():
+                    continue
+                try:
+                    row = json.loads(line)
+                except json.JSONDecodeError as exc:
+                    raise LogFormatError(f"{path}: line {line_no}: invalid JSON: {exc.msg}") from None
+                if not isinstance(row, dict):
+                    raise LogFormatError(f"{path}: line {line_no}: expected a JSON object, got {row!r:.80}")
+                rows.append(row)
+        except UnicodeDecodeError:
+            raise LogFormatError(f"{path}: not UTF-8 text (a treasurehunt log is JSON Lines)") from None
     return parse_rows(rows, str(path))

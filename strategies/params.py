@@ -5,8 +5,8 @@ the same classes:
 
     {"strategy": "adaptive-switch", "params": {"K": 150, "gamma": 0.5, ...}}
 
-Unknown fields, a file for another strategy and values of the wrong type are refused with a message that
-names the file and the field.
+Unknown fields, a file for another strategy, values of the wrong type or out of the class's range, and a
+file that cannot be read as JSON text are refused with a message that names the file (and the field).
 """
 
 from __future__ import annotations
@@ -46,7 +46,10 @@ def params_from_dict(cls: type[P], data: dict[str, Any], source: str = "<params>
     kwargs = {}
     for name, value in data.items():
         kwargs[name] = _coerce(hints[name], value, f"{source}: {name}")
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:  # a range check of the class (`__post_init__`): say which file
+        raise ValueError(f"{source}: {exc}") from None
 
 
 def _coerce(hint: Any, value: Any, where: str) -> Any:
@@ -94,9 +97,13 @@ def save_params(strategy_name: str, params: Any, path: str | Path) -> None:
 def load_params(strategy_name: str, cls: type[P], path: str | Path) -> P:
     source = str(path)
     try:
-        data = json.loads(Path(path).read_text())
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ValueError(f"{source}: no such parameter file") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{source}: not UTF-8 text (a parameter file is JSON)") from None
+    except OSError as exc:
+        raise ValueError(f"{source}: cannot read the parameter file ({exc.strerror or exc})") from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"{source}: line {exc.lineno}: invalid JSON: {exc.msg}") from None
     return params_from_document(strategy_name, cls, data, source)

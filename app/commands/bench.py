@@ -1,9 +1,20 @@
 """`treasurehunt bench`: every scenario × strategy × condition × seed headless, with tables and figures.
 
-Writes into `--out`: runs.csv (one row per episode), summary.csv and summary.json (per scenario × strategy
+Writes into `--out`: runs.csv (one row per episode, with `mode_share_<mode>`: the fraction of its steps in
+each mode label seen in the batch), summary.csv and summary.json (per scenario × strategy
 × condition: n, mean, s.d., 95 % CI), trajectories_*.png and bars_*.png, bench.json (command, timing,
 executor), and errors.log when an episode failed. Exits 1 when any episode failed (after writing
-everything), 2 on bad input.
+everything), 2 on bad input, 130 on Ctrl-C.
+
+Nothing finished is lost: the output folder is checked by writing to it before the first episode, and
+every episode is appended to its journal, episodes.jsonl, as its chunk finishes (app.batch). `--resume DIR`
+runs only the episodes that DIR's journal lacks, then writes every file as an uninterrupted run would;
+without plan options it takes the recorded ones, and it refuses options that would change the plan
+(scenarios, strategies, conditions, seeds, --max-steps, --params, --no-figures), naming each difference.
+The executor, --jobs and --chunk-size may change: they do not change the rows.
+
+--jobs is capped at the number of episodes to run and at the cores available (said on stderr), unless
+--force-jobs is given.
 """
 
 from __future__ import annotations
@@ -12,6 +23,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 
 def _names(text: str) -> list[str]:
@@ -39,8 +51,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="number of seeds per combination (default: the preset's, 20 for every preset; else 20)",
     )
-    p.add_argument("--seed-start", type=int, default=0, help="first seed (default 0)")
+    p.add_argument("--seed-start", type=int, default=None, help="first seed (default 0)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: the cores available)")
+    p.add_argument(
+        "--force-jobs",
+        action="store_true",
+        help="start --jobs workers even beyond the episodes to run or the cores available",
+    )
     p.add_argument("--chunk-size", type=int, default=None, help="episodes per task (default: automatic)")
     p.add_argument(
         "--dask",
@@ -54,7 +71,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         metavar="NAME=FILE",
         help="parameters for strategy NAME from a JSON file (repeatable)",
     )
-    p.add_argument("--out", required=True, help="output directory (created; files in it are replaced)")
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--out", help="output directory (created; files in it are replaced)")
+    where.add_argument(
+        "--resume",
+        metavar="DIR",
+        help="finish the interrupted batch in DIR: run only the episodes its journal (episodes.jsonl) lacks",
+    )
     p.add_argument("--max-steps", type=int, default=None, help="cut each episode after this many steps")
     p.add_argument("--no-figures", action="store_true", help="write no PNG figures")
     p.set_defaults(handler=handle)
@@ -72,16 +95,83 @@ def _params_files(items: list[str]) -> dict[str, str]:
     return out
 
 
-def handle(args: argparse.Namespace) -> int:
-    from pathlib import Path
+MAX_SEEDS = 100_000  # seeds per combination: more is no experiment (and the plan must fit in memory)
 
+# The options that make the plan (what a resumed batch must keep), with their names for messages.
+PLAN_OPTIONS = (
+    "preset",
+    "scenarios",
+    "strategies",
+    "conditions",
+    "seeds",
+    "seed_start",
+    "max_steps",
+    "params",
+)
+RECORD_OPTIONS = {
+    "scenarios": "--scenarios",
+    "scenario_hashes": "the content of the scenarios",
+    "strategies": "--strategies",
+    "conditions": "--conditions",
+    "seeds": "--seeds/--seed-start",
+    "max_steps": "--max-steps",
+    "params": "--params",
+    "figures": "--no-figures",
+}
+
+
+def _plan_options_given(args: argparse.Namespace) -> bool:
+    return args.no_figures or any(getattr(args, name) not in (None, []) for name in PLAN_OPTIONS)
+
+
+def _writable(out: Path, option: str) -> None:
+    """Create `out` and write a probe file in it, so that an unwritable folder fails before any episode."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-probe"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise ValueError(
+            f"{option} {out}: cannot write the results there ({exc.strerror or exc}); "
+            "give a folder that can be created and written"
+        ) from None
+
+
+def _differences(now: dict, recorded: dict) -> list[str]:
+    now = json.loads(json.dumps(now))  # as the journal holds it (lists, not tuples)
+    return [
+        f"{label}: {now.get(key)!r} now, {recorded.get(key)!r} recorded"
+        for key, label in RECORD_OPTIONS.items()
+        if now.get(key) != recorded.get(key)
+    ]
+
+
+def handle(args: argparse.Namespace) -> int:
     from app import batch
     from app.presets import check_registered, get_preset
     from strategies.registry import strategy_names
 
     started = time.perf_counter()
+    resume = args.resume is not None
+    option = "--resume" if resume else "--out"
+    out = Path(args.resume if resume else args.out)
+    journal_path = out / batch.JOURNAL
+    recorded: dict | None = None
+    done: list[batch.EpisodeResult] = []
+    if resume:
+        if not journal_path.is_file():
+            raise ValueError(
+                f"--resume {out}: no bench journal ({batch.JOURNAL}) there; start a batch with --out {out}"
+            )
+        recorded, done = batch.read_journal(journal_path)
+        if not _plan_options_given(args):
+            for name, value in recorded["options"].items():
+                setattr(args, name, value)
+
     scenarios, strategies, conditions = args.scenarios, args.strategies, args.conditions
     n_seeds = 20 if args.seeds is None else args.seeds
+    seed_start = 0 if args.seed_start is None else args.seed_start
     if args.preset is not None:
         preset = get_preset(args.preset)
         n_seeds = preset.seeds if args.seeds is None else args.seeds
@@ -101,39 +191,78 @@ def handle(args: argparse.Namespace) -> int:
     ]
     if missing:
         raise ValueError(f"give {', '.join(missing)} (or --preset)")
-    if n_seeds < 1:
-        raise ValueError(f"--seeds must be >= 1, got {n_seeds}")
-    if args.seed_start < 0:
-        raise ValueError(f"--seed-start must be >= 0, got {args.seed_start}")
+    if not 1 <= n_seeds <= MAX_SEEDS:
+        raise ValueError(f"--seeds must be from 1 to {MAX_SEEDS}, got {n_seeds}")
+    if seed_start < 0:
+        raise ValueError(f"--seed-start must be >= 0, got {seed_start}")
     if args.max_steps is not None and args.max_steps < 1:
         raise ValueError(f"--max-steps must be >= 1, got {args.max_steps}")
     if args.chunk_size is not None and args.chunk_size < 1:
         raise ValueError(f"--chunk-size must be >= 1, got {args.chunk_size}")
-    jobs = batch.available_cores() if args.jobs is None else args.jobs
-    if jobs < 1:
-        raise ValueError(f"--jobs must be >= 1, got {jobs}")
+    if args.jobs is not None and args.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
 
     plan = batch.plan_batch(
         scenarios,
         strategies,
         conditions,
-        range(args.seed_start, args.seed_start + n_seeds),
+        range(seed_start, seed_start + n_seeds),
         params_files=_params_files(args.params),
         figures=not args.no_figures,
     )
+    plan_record = batch.plan_record(plan, args.max_steps)
+    if recorded is not None:
+        diffs = _differences(plan_record, recorded["plan"])
+        if diffs:
+            raise ValueError(
+                f"--resume {out}: the options differ from the recorded batch's ({'; '.join(diffs)}); "
+                "give the recorded options, or none to take them from the journal"
+            )
     all_jobs = batch.expand_jobs(plan)
-    chunk_size = args.chunk_size or batch.default_chunk_size(len(all_jobs), jobs)  # validated above
-    chunks = batch.chunk_jobs(all_jobs, chunk_size)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    kept = {
+        r.index: r
+        for r in done
+        if r.index < len(all_jobs)
+        and _same_job(r.row, all_jobs[r.index])
+        and not str(r.row.get("error") or "").startswith("chunk failed")  # a dead worker: run it again
+    }
+    todo = [job for job in all_jobs if job.index not in kept]
+
+    jobs = _workers(args, len(todo), batch.available_cores())
+    chunk_size = args.chunk_size or batch.default_chunk_size(len(todo), jobs)  # validated above
+    chunks = batch.chunk_jobs(todo, chunk_size)
+    _writable(out, option)
     executor = batch.executor_name(jobs, args.dask)
+    options = {
+        "preset": args.preset,
+        "scenarios": list(scenarios),
+        "strategies": list(strategies),
+        "conditions": list(conditions),
+        "seeds": n_seeds,
+        "seed_start": seed_start,
+        "max_steps": args.max_steps,
+        "params": list(args.params),
+        "no_figures": bool(args.no_figures),
+    }
+    journal = open(journal_path, "a" if resume else "w", encoding="utf-8")  # noqa: SIM115 - closed below
+    if not resume:
+        journal.write(json.dumps({"type": "plan", "plan": plan_record, "options": options}) + "\n")
+        journal.flush()
+    if kept and todo:
+        print(
+            f"treasurehunt: resuming {out}: {len(kept)} of {len(all_jobs)} episodes are done, "
+            f"running the other {len(todo)}",
+            file=sys.stderr,
+        )
 
     from tqdm import tqdm
 
-    bar = tqdm(total=len(all_jobs), unit="ep", file=sys.stderr, desc=f"bench ({executor})", leave=True)
+    bar = tqdm(total=len(todo), unit="ep", file=sys.stderr, desc=f"bench ({executor})", leave=True)
     counts = {"chunks": 0, "failed": 0}
 
     def on_chunk(results: list[batch.EpisodeResult]) -> None:
+        journal.writelines(batch.journal_line(r) for r in results)
+        journal.flush()
         counts["chunks"] += 1
         counts["failed"] += sum(r.row["error"] is not None for r in results)
         bar.set_postfix_str(f"chunks {counts['chunks']}/{len(chunks)}, failed {counts['failed']}")
@@ -141,12 +270,24 @@ def handle(args: argparse.Namespace) -> int:
 
     run_start = time.perf_counter()
     try:
-        results = batch.execute(
+        new = batch.execute(
             chunks, batch.RunSettings(max_steps=args.max_steps), jobs=jobs, dask=args.dask, on_chunk=on_chunk
         )
+    except KeyboardInterrupt:
+        bar.close()
+        journal.close()
+        _, finished = batch.read_journal(journal_path)
+        print(
+            f"treasurehunt: interrupted: {len(finished)} of {len(all_jobs)} episodes are kept in "
+            f"{journal_path}; `treasurehunt bench --resume {out}` runs the rest",
+            file=sys.stderr,
+        )
+        return 130
     finally:
         bar.close()
+        journal.close()
     run_s = time.perf_counter() - run_start
+    results = sorted([*kept.values(), *new], key=lambda r: r.index)
 
     groups = batch.summarise(results)
     batch.write_runs_csv(out / "runs.csv", results)
@@ -160,6 +301,7 @@ def handle(args: argparse.Namespace) -> int:
         figures = write_figures(out, plan.scenarios, plan.conditions, results, groups, plan.seeds[0])
     elapsed_s = time.perf_counter() - started
     n = len(results)
+    ran = len(new)
     record = {
         "command": ["treasurehunt", *getattr(args, "argv", [])],
         "preset": args.preset,
@@ -169,10 +311,11 @@ def handle(args: argparse.Namespace) -> int:
         "seeds": list(plan.seeds),
         "max_steps": args.max_steps,
         "episodes": n,
+        "resumed": len(kept),
         "failed": failed,
         "elapsed_s": elapsed_s,
         "run_s": run_s,
-        "episodes_per_s": n / run_s if run_s > 0 else None,
+        "episodes_per_s": ran / run_s if run_s > 0 else None,
         "jobs": jobs,
         "executor": executor,
         "chunk_size": chunk_size,
@@ -183,7 +326,7 @@ def handle(args: argparse.Namespace) -> int:
 
     print(batch.summary_table(groups))
     print(
-        f"{n} episodes in {run_s:.1f} s ({record['episodes_per_s'] or 0:.2f} episodes/s, {executor}, "
+        f"{ran} episodes in {run_s:.1f} s ({record['episodes_per_s'] or 0:.2f} episodes/s, {executor}, "
         f"{jobs} jobs, "
         f"{len(chunks)} chunks of ≤ {chunk_size}); {elapsed_s:.1f} s in all; wrote {out}/"
     )
@@ -195,3 +338,29 @@ def handle(args: argparse.Namespace) -> int:
         )
         return 1
     return 0
+
+
+def _same_job(row: dict, job: object) -> bool:
+    return (row.get("scenario"), row.get("strategy"), row.get("condition"), row.get("seed")) == (
+        job.scenario.id,
+        job.strategy,
+        job.condition,
+        job.seed,
+    )
+
+
+def _workers(args: argparse.Namespace, n_todo: int, cores: int) -> int:
+    """--jobs, capped at the episodes to run and at the cores (for a local pool or cluster) unless forced."""
+    if args.jobs is None:
+        return max(1, min(cores, n_todo))
+    if args.force_jobs or (args.dask is not None and args.dask != "local"):
+        return args.jobs
+    cap = max(1, min(cores, n_todo))
+    if args.jobs > cap:
+        why = f"{cores} cores available" if cores <= n_todo else f"{n_todo} episodes to run"
+        print(
+            f"treasurehunt: --jobs {args.jobs} capped at {cap} ({why}); --force-jobs starts {args.jobs}",
+            file=sys.stderr,
+        )
+        return cap
+    return args.jobs

@@ -1,10 +1,22 @@
-"""`treasurehunt scenario list|show|generate`."""
+"""`treasurehunt scenario list|show|generate`.
+
+`generate` checks its options before building anything: --seed >= 0; 1 <= --targets <= 100; --width and
+--height finite numbers in metres, at most 200; --rows, --cols 1 to 40, with every room at least 5 m × 5 m
+(--width / --cols >= 5 and (--height − the 2 m corridor) / --rows >= 5), the room the doors and furniture
+need. A bad value is refused naming the option, the value and what is allowed.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
+
+MAX_TARGETS = 100
+MAX_SIDE_M = 200.0
+MIN_ROOM_M = 5.0
+CORRIDOR_M = 2.0  # sim.generate's default corridor width
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -30,12 +42,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         description="Generate a rooms-and-corridors world: rows × cols rooms split by a corridor, "
         "doors, furniture and targets placed from the seed.",
     )
-    gen.add_argument("--seed", type=int, required=True)
-    gen.add_argument("--targets", type=int, required=True, help="number of targets R")
-    gen.add_argument("--rows", type=int, default=2)
-    gen.add_argument("--cols", type=int, default=3)
-    gen.add_argument("--width", type=float, default=20.0, help="workspace width [m]")
-    gen.add_argument("--height", type=float, default=20.0, help="workspace height [m]")
+    gen.add_argument("--seed", type=int, required=True, help="generator seed (>= 0)")
+    gen.add_argument("--targets", type=int, required=True, help=f"number of targets R (1 to {MAX_TARGETS})")
+    gen.add_argument("--rows", type=int, default=2, help="rows of rooms (default 2)")
+    gen.add_argument("--cols", type=int, default=3, help="columns of rooms (default 3)")
+    gen.add_argument(
+        "--width", type=float, default=20.0, help=f"workspace width [m] (default 20, at most {MAX_SIDE_M:g})"
+    )
+    gen.add_argument(
+        "--height",
+        type=float,
+        default=20.0,
+        help=f"workspace height [m] (default 20, at most {MAX_SIDE_M:g})",
+    )
     gen.add_argument("--out", metavar="FILE", help="write the scenario here (default: print it)")
     gen.set_defaults(handler=handle_generate)
 
@@ -52,7 +71,7 @@ def handle_list(args: argparse.Namespace) -> int:
 
 
 def handle_show(args: argparse.Namespace) -> int:
-    from sim.scenario import load_scenario, reachability_report, scenario_json
+    from sim.scenario import load_scenario, reachability_cell_m, reachability_report, scenario_json
 
     sc = load_scenario(args.scenario)
     if args.json:
@@ -82,7 +101,8 @@ def handle_show(args: argparse.Namespace) -> int:
         unobservable = reachability_report(sc)
         print(
             f"observable   {'all targets' if not unobservable else 'NOT: ' + ', '.join(unobservable)} "
-            "(from reachable space, within the fogged S_I radius)"
+            "(from reachable space, within the fogged S_I radius; "
+            f"grid {reachability_cell_m(sc.workspace):g} m)"
         )
     if args.png:
         from app.figures import save_workspace_png
@@ -91,9 +111,38 @@ def handle_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_generate(args: argparse.Namespace) -> None:
+    if args.seed < 0:
+        raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
+    if not 1 <= args.targets <= MAX_TARGETS:
+        raise ValueError(f"--targets must be from 1 to {MAX_TARGETS}, got {args.targets}")
+    most = int(MAX_SIDE_M // MIN_ROOM_M)  # rooms of MIN_ROOM_M in the widest workspace
+    for option, value in (("--rows", args.rows), ("--cols", args.cols)):
+        if not 1 <= value <= most:
+            raise ValueError(f"{option} must be from 1 to {most}, got {value}")
+    for option, value in (("--width", args.width), ("--height", args.height)):
+        if math.isnan(value):
+            raise ValueError(f"{option} is not a number (got {value}); give metres, at most {MAX_SIDE_M:g}")
+        if not 0 < value <= MAX_SIDE_M:
+            raise ValueError(f"{option} must be > 0 and at most {MAX_SIDE_M:g} m, got {value:g}")
+    if args.width / args.cols < MIN_ROOM_M:
+        raise ValueError(
+            f"--width {args.width:g} leaves rooms of {args.width / args.cols:.3g} m for --cols {args.cols}; "
+            f"rooms need >= {MIN_ROOM_M:g} m: give --width >= {MIN_ROOM_M * args.cols:g} or fewer --cols"
+        )
+    room_h = (args.height - CORRIDOR_M) / args.rows
+    if room_h < MIN_ROOM_M:
+        raise ValueError(
+            f"--height {args.height:g} leaves rooms of {room_h:.3g} m for --rows {args.rows} (beside the "
+            f"{CORRIDOR_M:g} m corridor); rooms need >= {MIN_ROOM_M:g} m: give --height >= "
+            f"{MIN_ROOM_M * args.rows + CORRIDOR_M:g} or fewer --rows"
+        )
+
+
 def handle_generate(args: argparse.Namespace) -> int:
     from sim.generate import generate_rooms_and_corridors
 
+    _check_generate(args)
     data = generate_rooms_and_corridors(
         args.seed, args.targets, width_m=args.width, height_m=args.height, rows=args.rows, cols=args.cols
     )

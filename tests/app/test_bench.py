@@ -75,7 +75,7 @@ def bench_out(tmp_path_factory):
 def test_bench_writes_every_file_with_the_right_rows(bench_out):
     out, proc = bench_out
     runs = read_csv(out / "runs.csv")
-    assert tuple(runs[0]) == batch.RUN_COLUMNS
+    assert tuple(runs[0]) == batch.run_columns(["mode_share_script"])
     # One row per episode, in the order scenario, strategy, condition, seed.
     assert [(r["scenario"], r["condition"], int(r["seed"])) for r in runs] == [
         (s, c, seed) for s in SCENARIOS for c in CONDITIONS for seed in SEEDS
@@ -86,7 +86,7 @@ def test_bench_writes_every_file_with_the_right_rows(bench_out):
     assert all(float(r["D_m"]) > 0 and float(r["wall_time_s"]) > 0 for r in runs)
 
     summary = read_csv(out / "summary.csv")
-    assert tuple(summary[0]) == batch.SUMMARY_COLUMNS
+    assert tuple(summary[0]) == batch.summary_columns(["mode_share_script"])
     assert [(r["scenario"], r["condition"]) for r in summary] == [
         (s, c) for s in SCENARIOS for c in CONDITIONS
     ]
@@ -327,7 +327,7 @@ def test_an_episode_that_raises_mid_batch_does_not_stop_the_others(tmp_path, mon
         (["--scenarios", "lab-9"], "unknown scenario 'lab-9'"),
         (["--strategies", "script,teleport"], "unknown strategy ['teleport']"),
         (["--conditions", "fog,smoke"], "unknown condition term 'smoke'"),
-        (["--seeds", "0"], "--seeds must be >= 1, got 0"),
+        (["--seeds", "0"], "--seeds must be from 1 to 100000, got 0"),
         (["--jobs", "0"], "--jobs must be >= 1, got 0"),
         (["--chunk-size", "0"], "--chunk-size must be >= 1, got 0"),
         (["--max-steps", "0"], "--max-steps must be >= 1, got 0"),

@@ -131,4 +131,4 @@ def test_scenario_list_show_generate(tmp_path):
     )
     assert other["workspace"] != data["workspace"] or other["targets"] != data["targets"]
     proc = cli("scenario", "generate", "--seed", "1", "--targets", "0", check=False)
-    assert proc.returncode == 2 and "--targets must be >= 1, got 0" in proc.stderr
+    assert proc.returncode == 2 and "--targets must be from 1 to 100, got 0" in proc.stderr

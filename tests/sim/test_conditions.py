@@ -45,3 +45,27 @@ def test_resolve_uses_the_scenario_unless_overridden():
 def test_bad_conditions(text, match):
     with pytest.raises(ValueError, match=match):
         Condition.parse(text)
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["fog=1e308", "money=99999999999999999999999", "fog=0.123456789+money=3", "time=86400", "time=1e-7"],
+)
+def test_the_name_parses_back_to_the_same_condition(text):
+    condition = Condition.parse(text)
+    assert len(condition.name.split("+")) == len(text.split("+"))
+    assert Condition.parse(condition.name) == condition
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("fog=nan", r"'fog=nan': the fog radius in metres is not a number; it must be > 0"),
+        ("fog=inf", r"'fog=inf': the fog radius in metres must be finite and > 0"),
+        ("time=1e308", r"'time=1e308': the horizon in seconds must be > 0 and <= 86400"),
+        ("money=1.5", r"'money=1.5': the budget must be an integer >= 0"),
+    ],
+)
+def test_bad_values_say_what_is_allowed(text, message):
+    with pytest.raises(ValueError, match=message):
+        Condition.parse(text)

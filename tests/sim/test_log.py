@@ -140,3 +140,16 @@ def test_writer_flushes_each_row(tmp_path):
     writer.write({"type": "header", "schema": SCHEMA})
     assert path.read_text().count("\n") == 1  # on disk before close: a crash loses nothing written
     writer.close()
+
+
+def test_empty_binary_and_non_object_logs_name_the_file(tmp_path):
+    path = tmp_path / "odd.jsonl"
+    path.write_bytes(b"")
+    with pytest.raises(LogFormatError, match=r"odd\.jsonl: empty log \(the run wrote nothing\)"):
+        read_log(path)
+    path.write_bytes(b"\xff\xfe\x00\x01 not text")
+    with pytest.raises(LogFormatError, match=r"odd\.jsonl: not UTF-8 text"):
+        read_log(path)
+    path.write_text("[1, 2]\n")
+    with pytest.raises(LogFormatError, match=r"odd\.jsonl: line 1: expected a JSON object"):
+        read_log(path)
