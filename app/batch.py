@@ -52,7 +52,7 @@ from sim.episode import Episode
 from sim.log import EpisodeLog
 from sim.metrics import Metrics, metrics_from_log
 from sim.runner import run_episode
-from sim.scenario import load_scenario
+from sim.scenario import load_scenario, with_random_start
 from sim.world import Scenario
 
 ID_COLUMNS = ("scenario", "strategy", "condition", "seed", "params_file")
@@ -143,8 +143,12 @@ def plan_batch(
     *,
     params_files: Mapping[str, str] | None = None,
     figures: bool = True,
+    start: str = "scenario",
 ) -> BatchPlan:
-    """Check every name before anything runs; errors are `ValueError`s that quote the bad value."""
+    """Check every name before anything runs; errors are `ValueError`s that quote the bad value.
+
+    `start`: "scenario" (each scenario's start pose, or its start region) or "random" (a start drawn from
+    each episode's seed over the whole free workspace, `sim.scenario.with_random_start`)."""
     from strategies.params import load_params
     from strategies.registry import REGISTRY, make_strategy, strategy_names
 
@@ -156,7 +160,11 @@ def plan_batch(
     bad_seeds = [s for s in seeds if isinstance(s, bool) or not isinstance(s, int) or s < 0]
     if bad_seeds:
         raise ValueError(f"seeds must be non-negative integers, got {bad_seeds}")
+    if start not in ("scenario", "random"):
+        raise ValueError(f"start must be 'scenario' or 'random', got {start!r}")
     loaded = tuple(load_scenario(name) for name in scenarios)
+    if start == "random":
+        loaded = tuple(with_random_start(sc) for sc in loaded)
     _no_duplicates("scenario", [sc.id for sc in loaded])
     unknown = [s for s in strategies if s not in REGISTRY]
     if unknown:
@@ -555,7 +563,7 @@ def write_errors(path: Path, results: Iterable[EpisodeResult]) -> int:
 JOURNAL = "episodes.jsonl"
 
 
-def plan_record(plan: BatchPlan, max_steps: int | None) -> dict[str, Any]:
+def plan_record(plan: BatchPlan, max_steps: int | None, start: str = "scenario") -> dict[str, Any]:
     """What makes the rows of a batch what they are, as plain values: a resumed batch must match it."""
     from strategies.params import params_to_dict
 
@@ -566,6 +574,7 @@ def plan_record(plan: BatchPlan, max_steps: int | None) -> dict[str, Any]:
         "conditions": list(plan.conditions),
         "seeds": list(plan.seeds),
         "max_steps": max_steps,
+        "start": start,
         "params": {
             name: {"file": file, "values": params_to_dict(inst)} for name, (file, inst) in plan.params.items()
         },

@@ -827,3 +827,19 @@ def reachability_report(
             seen[rows[~segments_hit_edges(p, q, a, b).any(axis=1)]] = True
         observable[start : start + 4096] = seen
     return [t.id for t, ok in zip(scenario.targets, observable, strict=True) if not ok]
+
+
+def with_random_start(scenario: Scenario) -> Scenario:
+    """The scenario with a start region over its whole free workspace and any heading (`bench --start
+    random`): each episode's start pose is then drawn from its seed. A scenario that has a start region
+    keeps it. The result is another scenario, with its own content hash."""
+    if scenario.start_region is not None:
+        return scenario
+    doc = scenario_json(scenario)
+    r = scenario.agent.radius_m
+    ws = scenario.workspace
+    doc["agent"]["start_region"] = {
+        "box_m": [r, r, ws.width_m - r, ws.height_m - r],
+        "theta_deg": [-180, 180],
+    }
+    return parse_scenario(doc, f"{scenario.source} (random start)")

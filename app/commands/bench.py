@@ -79,6 +79,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="finish the interrupted batch in DIR: run only the episodes its journal (episodes.jsonl) lacks",
     )
     p.add_argument("--max-steps", type=int, default=None, help="cut each episode after this many steps")
+    p.add_argument(
+        "--start",
+        choices=("scenario", "random"),
+        default=None,
+        help="scenario: each scenario's start pose (or its start region; the default); random: a start "
+        "position and heading drawn from each episode's seed over the whole free workspace",
+    )
     p.add_argument("--no-figures", action="store_true", help="write no PNG figures")
     p.set_defaults(handler=handle)
 
@@ -107,6 +114,7 @@ PLAN_OPTIONS = (
     "seed_start",
     "max_steps",
     "params",
+    "start",
 )
 RECORD_OPTIONS = {
     "scenarios": "--scenarios",
@@ -115,6 +123,7 @@ RECORD_OPTIONS = {
     "conditions": "--conditions",
     "seeds": "--seeds/--seed-start",
     "max_steps": "--max-steps",
+    "start": "--start",
     "params": "--params",
     "figures": "--no-figures",
 }
@@ -209,8 +218,9 @@ def handle(args: argparse.Namespace) -> int:
         range(seed_start, seed_start + n_seeds),
         params_files=_params_files(args.params),
         figures=not args.no_figures,
+        start=args.start or "scenario",
     )
-    plan_record = batch.plan_record(plan, args.max_steps)
+    plan_record = batch.plan_record(plan, args.max_steps, args.start or "scenario")
     if recorded is not None:
         diffs = _differences(plan_record, recorded["plan"])
         if diffs:
@@ -243,6 +253,7 @@ def handle(args: argparse.Namespace) -> int:
         "max_steps": args.max_steps,
         "params": list(args.params),
         "no_figures": bool(args.no_figures),
+        "start": args.start,
     }
     journal = open(journal_path, "a" if resume else "w", encoding="utf-8")  # noqa: SIM115 - closed below
     if not resume:
