@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from app.commands import output_path
 from app.commands.import_cmd import add_database_options
 
 
@@ -37,7 +38,7 @@ def handle(args: argparse.Namespace) -> int:
                 store.export_jsonl(args.session, sys.stdout)
                 sys.stdout.flush()
             else:
-                store.export_jsonl(args.session, args.out)
+                store.export_jsonl(args.session, output_path(args.out, "--out"))
             if args.csv:
                 store.export_csv(args.csv, [args.session])
         except UnknownSession as exc:

@@ -13,6 +13,8 @@ import argparse
 import json
 import sys
 
+from app.commands import output_path
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
     from strategies.registry import strategy_names
@@ -91,7 +93,7 @@ def handle(args: argparse.Namespace) -> int:
     else:
         strategy = make_strategy(args.strategy, params_file=args.params, replay_log=args.replay)
     memory = MemoryLog()
-    writer = JsonlWriter(args.log) if args.log else None
+    writer = JsonlWriter(output_path(args.log, "--log")) if args.log else None
 
     class Tee:
         def write(self, row: dict) -> None:

@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
+
+from app.commands import output_path
 
 MAX_TARGETS = 100
 MAX_SIDE_M = 200.0
@@ -107,7 +108,7 @@ def handle_show(args: argparse.Namespace) -> int:
     if args.png:
         from app.figures import save_workspace_png
 
-        save_workspace_png(sc, args.png)
+        save_workspace_png(sc, output_path(args.png, "--png"))
     return 0
 
 
@@ -148,7 +149,7 @@ def handle_generate(args: argparse.Namespace) -> int:
     )
     text = json.dumps(data, indent=1) + "\n"
     if args.out:
-        Path(args.out).write_text(text)
+        output_path(args.out, "--out").write_text(text)
     else:
         print(text, end="")
     return 0

@@ -132,3 +132,23 @@ def test_scenario_list_show_generate(tmp_path):
     assert other["workspace"] != data["workspace"] or other["targets"] != data["targets"]
     proc = cli("scenario", "generate", "--seed", "1", "--targets", "0", check=False)
     assert proc.returncode == 2 and "--targets must be from 1 to 100, got 0" in proc.stderr
+
+
+def test_output_files_go_into_folders_created_for_them(tmp_path):
+    from app.cli import main
+
+    log = tmp_path / "new" / "deeper" / "a.jsonl"
+    png = tmp_path / "figs" / "lab2.png"
+    generated = tmp_path / "worlds" / "mine.json"
+    argv = ["run", "--scenario", "lab-1", "--strategy", "wall-follow", "--max-steps", "5", "--log", str(log)]
+    assert main(argv) == 0
+    assert main(["scenario", "show", "lab-2", "--png", str(png)]) == 0
+    assert main(["scenario", "generate", "--seed", "3", "--targets", "4", "--out", str(generated)]) == 0
+    assert log.stat().st_size > 0 and png.stat().st_size > 0 and generated.stat().st_size > 0
+    (tmp_path / "file").write_text("x")
+    assert (
+        main(
+            ["run", "--scenario", "lab-1", "--strategy", "wall-follow", "--log", str(tmp_path / "file" / "a")]
+        )
+        == 2
+    )
