@@ -80,6 +80,11 @@ class Store:
                 f"not a database URL: {url!r}; expected sqlite:///PATH or postgresql+psycopg://USER@HOST/DB"
             ) from None
         self.url = u.render_as_string(hide_password=True)
+        if u.get_backend_name() not in ("sqlite", "postgresql"):
+            raise ValueError(
+                f"database URL {self.url}: the store runs on SQLite and PostgreSQL, not "
+                f"{u.get_backend_name()!r}; expected sqlite:///PATH or postgresql+psycopg://USER@HOST/DB"
+            )
         try:
             self._engine = make_engine(u)
         except (sa_exc.NoSuchModuleError, sa_exc.ArgumentError) as exc:
@@ -541,4 +546,4 @@ def _dialect_insert(s: Session, model: type) -> Any:
         return postgresql.insert(model)
     if name == "sqlite":
         return sqlite.insert(model)
-    raise NotImplementedError(f"the store runs on SQLite and PostgreSQL, not {name}")
+    raise ValueError(f"the store runs on SQLite and PostgreSQL, not {name}")
