@@ -45,7 +45,8 @@ def test_serve_prints_url_and_token_once_and_stops_cleanly(tmp_path, sig):
         assert lines[0].startswith(f"Treasure Hunt Lab on http://127.0.0.1:{port}/")
         assert lines[1].startswith("Experimenter token (shown once; keep it): ")
         token = lines[1].rsplit(" ", 1)[1].strip()
-        before = set(listening_sockets())
+        before = set(listening_sockets(proc.pid))
+        assert before == {port}, before  # the app's own port, and nothing else yet
         r = httpx.post(
             f"http://127.0.0.1:{port}/api/runs",
             json={"scenario": "lab-1", "condition": "fog", "strategies": [{"name": "wall-follow"}]},
@@ -57,8 +58,9 @@ def test_serve_prints_url_and_token_once_and_stops_cleanly(tmp_path, sig):
         while httpx.get(f"http://127.0.0.1:{port}/api/runs/{run_id}").json()["t_s"] < 1.0:
             assert time.monotonic() < deadline
             time.sleep(0.1)
-        viser_ports = set(listening_sockets()) - before
-        assert viser_ports, "the run's viser server is not listening"
+        viser_ports = set(listening_sockets(proc.pid)) - before
+        assert len(viser_ports) == 1, "the run's viser server is not listening"
+        assert listening_sockets(proc.pid)[next(iter(viser_ports))] == "v4:0100007F"  # on loopback
         assert (
             httpx.get(
                 f"http://127.0.0.1:{port}/api/sessions", headers={"Authorization": f"Bearer {token}"}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import socket
 import threading
 import time
@@ -52,8 +53,23 @@ class LiveServer:
         self.thread.join(30)
 
 
-def listening_sockets() -> dict[int, str]:
-    """port -> local address of every listening TCP socket of this machine (from /proc)."""
+def _socket_inodes(pid: int) -> set[str]:
+    inodes = set()
+    fd_dir = f"/proc/{pid}/fd"
+    for fd in os.listdir(fd_dir):
+        try:
+            target = os.readlink(f"{fd_dir}/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    return inodes
+
+
+def listening_sockets(pid: int | None = None) -> dict[int, str]:
+    """port -> local address of every listening TCP socket of this machine, or of process `pid` only
+    (from /proc; other tests may be listening at the same time)."""
+    owned = _socket_inodes(pid) if pid is not None else None
     out = {}
     for path, family in (("/proc/net/tcp", 4), ("/proc/net/tcp6", 6)):
         try:
@@ -63,8 +79,10 @@ def listening_sockets() -> dict[int, str]:
             continue
         for line in lines:
             fields = line.split()
-            local, state = fields[1], fields[3]
+            local, state, inode = fields[1], fields[3], fields[9]
             if state != "0A":  # LISTEN
+                continue
+            if owned is not None and inode not in owned:
                 continue
             addr, port = local.split(":")
             out[int(port, 16)] = f"v{family}:{addr}"
