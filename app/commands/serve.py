@@ -55,8 +55,7 @@ def handle(args: argparse.Namespace) -> int:
     # Open the store once here, so that a bad URL fails before uvicorn starts and a new token is printed.
     store = Store(url)
     try:
-        env_token = settings.admin_token.get_secret_value() if settings.admin_token else None
-        _, new_token = ensure_admin_token(store, env_token)
+        _, new_token = ensure_admin_token(store, settings.admin_token)
     finally:
         store.close()
     shown = "localhost" if args.host in ("0.0.0.0", "::") else args.host

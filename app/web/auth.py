@@ -20,6 +20,7 @@ from typing import Annotated
 from urllib.parse import urlsplit
 
 from fastapi import Depends, HTTPException, Request
+from pydantic import SecretStr
 from starlette.requests import HTTPConnection
 
 ADMIN_COOKIE = "treasurehunt_admin"
@@ -31,8 +32,9 @@ def token_hash(token: str) -> str:
     return hashlib.sha256(token.encode("utf-8")).hexdigest()
 
 
-def ensure_admin_token(store, env_token: str | None) -> tuple[str, str | None]:
+def ensure_admin_token(store, configured: SecretStr | None) -> tuple[str, str | None]:
     """The hash to check against, and the new token when one was generated now (to print once)."""
+    env_token = configured.get_secret_value() if configured is not None else None
     if env_token:
         return token_hash(env_token), None
     stored = store.get_config(ADMIN_HASH_KEY) if store is not None else None
@@ -52,9 +54,13 @@ def presented_token(conn: HTTPConnection) -> str | None:
     return conn.cookies.get(ADMIN_COOKIE) or None
 
 
+def token_matches(conn: HTTPConnection, token: str) -> bool:
+    return hmac.compare_digest(token_hash(token), conn.app.state.admin_token_hash)
+
+
 def is_admin(conn: HTTPConnection) -> bool:
     token = presented_token(conn)
-    return token is not None and hmac.compare_digest(token_hash(token), conn.app.state.admin_token_hash)
+    return token is not None and token_matches(conn, token)
 
 
 def require_admin(request: Request) -> None:
@@ -63,7 +69,7 @@ def require_admin(request: Request) -> None:
         raise HTTPException(
             401, "this needs the experimenter token", headers={"WWW-Authenticate": 'Bearer realm="admin"'}
         )
-    if not hmac.compare_digest(token_hash(token), request.app.state.admin_token_hash):
+    if not token_matches(request, token):
         raise HTTPException(403, "the experimenter token is wrong")
 
 

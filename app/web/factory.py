@@ -53,8 +53,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         url = database_url_for(settings.data_dir, settings.database_url)
         store = await run_in_threadpool(Store, url)
         app.state.store = store
-        env_token = settings.admin_token.get_secret_value() if settings.admin_token else None
-        app.state.admin_token_hash, app.state.new_admin_token = ensure_admin_token(store, env_token)
+        app.state.admin_token_hash, app.state.new_admin_token = ensure_admin_token(
+            store, settings.admin_token
+        )
         app.state.runs = RunManager(store, max_runs=settings.max_runs, run_id_prefix=settings.worker_id)
         app.state.uploads = runs.Uploads()
         threading.Thread(target=_warm_up, name="warm-up", daemon=True).start()

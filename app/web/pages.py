@@ -8,14 +8,13 @@ one; `/admin/login` checks it and sets an HttpOnly, SameSite=Strict cookie.
 
 from __future__ import annotations
 
-import hmac
 from pathlib import Path
 
 import viser
 from fastapi import APIRouter, Form, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
 
-from app.web.auth import ADMIN_COOKIE, presented_token, token_hash
+from app.web.auth import ADMIN_COOKIE, presented_token, token_matches
 from app.web.settings import SettingsDep
 
 router = APIRouter()
@@ -42,14 +41,14 @@ def admin(request: Request, settings: SettingsDep) -> HTMLResponse:
     token = presented_token(request)
     if token is None:
         return _page(settings, "login.html", 401)
-    if not hmac.compare_digest(token_hash(token), request.app.state.admin_token_hash):
+    if not token_matches(request, token):
         return _page(settings, "login.html", 403, "That token is not the experimenter token.")
     return _page(settings, "admin.html")
 
 
 @router.post("/admin/login", include_in_schema=False)
 def login(request: Request, settings: SettingsDep, token: str = Form(..., max_length=200)):
-    if not hmac.compare_digest(token_hash(token.strip()), request.app.state.admin_token_hash):
+    if not token_matches(request, token.strip()):
         return _page(settings, "login.html", 403, "That token is not the experimenter token.")
     response = RedirectResponse("/admin", status_code=303)
     response.set_cookie(

@@ -7,7 +7,6 @@ With TREASUREHUNT_REQUIRE_POSTGRES=1 and no URL the PostgreSQL runs fail instead
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -15,7 +14,7 @@ import pytest
 
 from app.store import Store
 from sim.log import JsonlWriter, MemoryLog
-from tests.app.store.helpers import PG_ENV, fresh_postgres_database, run_lab1
+from tests.app.store.helpers import fresh_postgres_database, postgres_admin_url, run_lab1
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])
@@ -23,12 +22,7 @@ def db_url(request, tmp_path) -> Iterator[str]:
     if request.param == "sqlite":
         yield f"sqlite:///{tmp_path / 'store.sqlite3'}"
         return
-    admin_url = os.environ.get(PG_ENV)
-    if not admin_url:
-        if os.environ.get("TREASUREHUNT_REQUIRE_POSTGRES") == "1":
-            pytest.fail(f"TREASUREHUNT_REQUIRE_POSTGRES=1 but {PG_ENV} is not set")
-        pytest.skip(f"set {PG_ENV} to run the store tests on PostgreSQL too")
-    yield from fresh_postgres_database(admin_url)
+    yield from fresh_postgres_database(postgres_admin_url("the store tests"))
 
 
 @pytest.fixture

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import secrets
 from collections.abc import Iterator
 
+import pytest
 from sqlalchemy import create_engine
 from sqlalchemy.engine import make_url
 from sqlalchemy.pool import NullPool
@@ -31,6 +33,17 @@ class Tee:
 def run_lab1(log, seed: int = 1, max_steps: int = 300) -> None:
     episode = Episode(load_scenario("lab-1"), "fog", seed)
     run_episode(episode, make_strategy("adaptive-switch"), log=log, max_steps=max_steps)
+
+
+def postgres_admin_url(what: str) -> str:
+    """The PostgreSQL URL the tests may create databases with; skips (or, when TREASUREHUNT_REQUIRE_POSTGRES
+    is 1, fails) without one."""
+    url = os.environ.get(PG_ENV)
+    if not url:
+        if os.environ.get("TREASUREHUNT_REQUIRE_POSTGRES") == "1":
+            pytest.fail(f"TREASUREHUNT_REQUIRE_POSTGRES=1 but {PG_ENV} is not set")
+        pytest.skip(f"set {PG_ENV} to run {what} on PostgreSQL too")
+    return url
 
 
 def fresh_postgres_database(admin_url: str) -> Iterator[str]:

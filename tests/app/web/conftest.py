@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import os
-
 import pytest
 from fastapi.testclient import TestClient
 
 from app.web.factory import create_app
 from app.web.settings import Settings
-from tests.app.store.helpers import PG_ENV, fresh_postgres_database
+from tests.app.store.helpers import fresh_postgres_database, postgres_admin_url
 from tests.app.web.server import LiveServer
 
 ADMIN_TOKEN = "test-experimenter-token-0123456789"
@@ -33,12 +31,7 @@ def any_db_client(request, settings):
         with TestClient(create_app(settings)) as c:
             yield c
         return
-    admin_url = os.environ.get(PG_ENV)
-    if not admin_url:
-        if os.environ.get("TREASUREHUNT_REQUIRE_POSTGRES") == "1":
-            pytest.fail(f"TREASUREHUNT_REQUIRE_POSTGRES=1 but {PG_ENV} is not set")
-        pytest.skip(f"set {PG_ENV} to run the web app on PostgreSQL too")
-    for url in fresh_postgres_database(admin_url):
+    for url in fresh_postgres_database(postgres_admin_url("the web app")):
         with TestClient(create_app(settings.model_copy(update={"database_url": url}))) as c:
             yield c
 
