@@ -38,7 +38,6 @@ SECTOR_SEGMENTS = 24
 
 # Target states, in order of precedence (a classified target shows its result whatever else holds).
 UNSEEN, IN_VIEW, REVEALED, RIGHT, WRONG = range(5)
-TARGET_STATES = ("unseen", "in view", "features revealed", "classified right", "classified wrong")
 TARGET_COLOURS = np.array(  # saturated: viser's lights wash pale colours out to white
     [(70, 70, 70), (255, 185, 0), (20, 100, 255), (0, 165, 50), (225, 20, 20)], dtype=np.uint8
 )
@@ -131,7 +130,6 @@ class ObserverScene:
         span_x = cols * ws.width_m + (cols - 1) * GAP_M
         span_y = rows * ws.height_m + (rows - 1) * GAP_M
         centre = (span_x / 2, ws.height_m - span_y / 2, 0.0)
-        self.centre_m = centre
         span = max(span_x / 2.0, span_y)  # the view is about twice as wide as it is high
         server.initial_camera.look_at = centre
         server.initial_camera.position = (centre[0], centre[1] - 0.3 * span, 0.85 * span)
