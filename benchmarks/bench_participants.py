@@ -326,8 +326,11 @@ def check_store(server: Any, horizon_s: float, dt_s: float) -> list[dict[str, An
     return out
 
 
-def drive_round(n: int, horizon_s: float, seed: int, warmup_s: float = 3.0) -> dict[str, Any]:
-    """One round: a fresh server, `n` participants driving their hunts to the end (module docstring)."""
+def drive_round(
+    n: int, horizon_s: float, seed: int, warmup_s: float = 3.0, profile: bool = False
+) -> dict[str, Any]:
+    """One round: a fresh server, `n` participants driving their hunts to the end (module docstring).
+    `profile`: yappi (CPU clock, every thread) over the steady window; its summary is in "profile"."""
     from app.web.settings import Settings
     from tests.app.web.server import LiveServer
 
@@ -368,7 +371,16 @@ def drive_round(n: int, horizon_s: float, seed: int, warmup_s: float = 3.0) -> d
                     os.getloadavg(),
                 )
                 sched0 = (schedstat_s(frame_tid), schedstat_s())
+                if profile:
+                    import yappi
+
+                    yappi.set_clock_type("cpu")
+                    yappi.start(builtins=True)
                 time.sleep(max(w1 - time.monotonic(), 0))
+                if profile:
+                    yappi.stop()
+                    profiled = profile_summary(yappi, len(hub.frame_times_s) - n0)
+                    yappi.clear_stats()
                 n1, cpu1, t1, load1 = (
                     len(hub.frame_times_s),
                     time.process_time(),
@@ -401,8 +413,49 @@ def drive_round(n: int, horizon_s: float, seed: int, warmup_s: float = 3.0) -> d
     out["frame_thread_runqueue_wait_percent"] = 100 * (f_wait1 - f_wait0) / wall
     out["process_runqueue_wait_percent_summed_over_threads"] = 100 * (p_wait1 - p_wait0) / wall
     out["frame_errors"] = errors.count
+    if profile:
+        out["profile"] = profiled
     out["first_frame_error"] = errors.first
     return out
+
+
+# What a frame's time is spent on: (category, the functions whose inclusive CPU time it is). Inclusive
+# times nest (a step draws its view), so each row says what it includes.
+PROFILE_PARTS = (
+    ("frame loop: steps (episode, log row, view content, scene draw)", ("Hunt.step",)),
+    ("  of which the episode's step (physics, sensors, model)", ("Episode.step",)),
+    ("  of which the view's content (walls, targets)", ("ViewBuilder.content",)),
+    ("  of which drawing changed scene nodes", ("FirstPersonScene.draw",)),
+    ("frame loop: cameras queued (3 messages per view)", ("FirstPersonScene.set_camera",)),
+    ("frame loop: HUD diff and hand-over", ("Hunt.publish",)),
+    ("viser: serialising windows (msgpack)", ("_message_sender", "_broadcast_windows", "encode")),
+    ("viser: zstd", ("ZstdCompressor.compress",)),
+    ("relay: frames both ways", ("relay_viser", "down", "up")),
+)
+
+
+def profile_summary(yappi: Any, frames: int) -> dict[str, Any]:
+    """Per thread CPU seconds, and per part (PROFILE_PARTS) CPU seconds and ms per frame-loop frame."""
+    threads = {}
+    for t in yappi.get_thread_stats():
+        threads[t.name] = threads.get(t.name, 0.0) + t.ttot
+    stats = yappi.get_func_stats()
+    by_name: dict[str, float] = {}
+    for f in stats:
+        key = f.name.split(".")[-1] if "." in f.name and not f.name[0].isupper() else f.name
+        for name in {f.name, key, f.name.rsplit(" ", 1)[-1]}:
+            by_name[name] = by_name.get(name, 0.0) + f.ttot
+    parts = []
+    for label, names in PROFILE_PARTS:
+        cpu_s = sum(by_name.get(n, 0.0) for n in names)
+        parts.append({"part": label, "cpu_s": cpu_s, "ms_per_frame": 1e3 * cpu_s / max(frames, 1)})
+    top = sorted(stats, key=lambda f: f.tsub, reverse=True)[:25]
+    return {
+        "frames": frames,
+        "threads_cpu_s": threads,
+        "parts": parts,
+        "top_self_cpu": [{"function": f.full_name, "self_cpu_s": f.tsub, "calls": f.ncall} for f in top],
+    }
 
 
 def summarise_round(
@@ -680,6 +733,17 @@ def report(result: dict[str, Any]) -> str:
             f"{r['process_runqueue_wait_percent_summed_over_threads']:.0f} %); frames that raised "
             f"{r['frame_errors']}" + (f" (first: {r['first_frame_error']})" if r["first_frame_error"] else "")
         )
+    for r in result["drive"]:
+        if "profile" in r:
+            p = r["profile"]
+            lines.append(f"profile, N={r['participants']} (yappi, CPU clock, {p['frames']} frames of the loop):")
+            for name, cpu_s in sorted(p["threads_cpu_s"].items(), key=lambda kv: -kv[1]):
+                lines.append(f"  thread {name:<28} {cpu_s:7.2f} s CPU")
+            for part in p["parts"]:
+                lines.append(f"  {part['part']:<66} {part['cpu_s']:7.2f} s  {part['ms_per_frame']:6.2f} ms/frame")
+            lines.append("  top self CPU: " + "; ".join(
+                f"{t['function'].rsplit('/', 1)[-1]} {t['self_cpu_s']:.2f} s" for t in p["top_self_cpu"][:12]
+            ))
     if result["keys"]:
         lines.append(
             "keys: Chromium, demo study, ArrowLeft key-down (the page's event stamp) to the arrival in "
@@ -707,6 +771,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--presses", type=int, default=40, help="key presses per view mode; 0 skips the browser")
     ap.add_argument("--seed", type=int, default=1, help="seed of the key random walks")
     ap.add_argument("--json", type=Path, help="write the results here")
+    ap.add_argument("--profile", action="store_true", help="profile each round's steady window (yappi)")
     ap.add_argument("--quick", action="store_true", help="2 participants, 6 s, 4 presses (a smoke run)")
     args = ap.parse_args(argv)
     if args.quick:
@@ -728,7 +793,7 @@ def main(argv: list[str] | None = None) -> int:
         "keys": [],
     }
     for n in counts:
-        result["drive"].append(drive_round(n, args.seconds, args.seed))
+        result["drive"].append(drive_round(n, args.seconds, args.seed, profile=args.profile))
     if args.presses:
         result["keys"] = browser_round(args.presses)
     result["loadavg_end"] = os.getloadavg()

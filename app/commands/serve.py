@@ -29,6 +29,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--database-url", default=None, help="SQLAlchemy URL of the database (overrides --data-dir)"
     )
+    p.add_argument(
+        "--hunt-workers",
+        type=int,
+        default=None,
+        help="processes the participants' hunts run in (default: TREASUREHUNT_HUNT_WORKERS, else one per "
+        "core; 0: in the server's own process)",
+    )
     p.set_defaults(handler=handle)
 
 
@@ -48,6 +55,8 @@ def handle(args: argparse.Namespace) -> int:
         overrides["data_dir"] = args.data_dir
     if args.database_url is not None:
         overrides["database_url"] = args.database_url
+    if args.hunt_workers is not None:
+        overrides["hunt_workers"] = args.hunt_workers
     try:
         settings = Settings(**overrides)
     except ValidationError as exc:  # a bad TREASUREHUNT_* variable: name it, without pydantic's noise
@@ -67,7 +76,7 @@ def handle(args: argparse.Namespace) -> int:
     sys.stdout.flush()
     _Server = _server_class()
     config = uvicorn.Config(
-        create_app(settings),
+        create_app(settings, warm_hunt_workers=True),
         host=args.host,
         port=args.port,
         ws_per_message_deflate=False,  # deflate doubles the viser relay's CPU (DESIGN §6)

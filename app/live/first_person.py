@@ -32,8 +32,11 @@ workspace the participant is either.
 
 from __future__ import annotations
 
+import functools
 import math
 import string
+import types
+import typing
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -197,19 +200,100 @@ def _panels_mesh(walls: bytes, z0_m: float, z1_m: float) -> tuple[np.ndarray, np
     return vertices.reshape(-1, 3), faces
 
 
+def cache_prop_hints() -> None:
+    """Make viser's scene handles read their props' type hints from a cache per props class.
+
+    viser 1.1.1 evaluates `typing.get_type_hints` of the props class once per handle (a `cached_property`
+    on each new handle): ~0.9 ms, half of what creating a scene node costs, paid for every node of every
+    target that comes into a participant's view. The hints of a class do not change, so one evaluation
+    per class gives the same dict (read-only here; viser only looks names up in it). Idempotent; the
+    pinned viser's private API, held by tests/app/live/test_first_person.py."""
+    from viser import _assignable_props_api as props_api
+
+    base = props_api.AssignablePropsBase
+    if getattr(base, "_treasurehunt_hints_cached", False):
+        return
+
+    @functools.cache
+    def hints(cls: type) -> types.MappingProxyType:
+        return types.MappingProxyType(typing.get_type_hints(cls))
+
+    base._prop_hints = property(lambda self: hints(type(self._impl.props)))
+    base._treasurehunt_hints_cached = True
+
+
+def _cylinder_mesh(radius_m: float, z0_m: float, z1_m: float, segments: int = 16) -> tuple:
+    """A closed cylinder about the z axis from `z0_m` to `z1_m`: (vertices, faces)."""
+    a = np.linspace(0.0, 2 * math.pi, segments, endpoint=False)
+    ring = np.stack([radius_m * np.cos(a), radius_m * np.sin(a)], 1)
+    bottom = np.column_stack([ring, np.full(segments, z0_m)])
+    top = np.column_stack([ring, np.full(segments, z1_m)])
+    centres = np.array([[0.0, 0.0, z0_m], [0.0, 0.0, z1_m]])
+    vertices = np.concatenate([bottom, top, centres]).astype(np.float32)
+    i = np.arange(segments)
+    j = (i + 1) % segments
+    cb, ct = 2 * segments, 2 * segments + 1
+    faces = np.concatenate(
+        [
+            np.stack([i, j, segments + j], 1),
+            np.stack([i, segments + j, segments + i], 1),
+            np.stack([np.full(segments, cb), j, i], 1),
+            np.stack([np.full(segments, ct), segments + i, segments + j], 1),
+        ]
+    ).astype(np.uint32)
+    return vertices, faces
+
+
+def _merged(*meshes: tuple) -> tuple[np.ndarray, np.ndarray]:
+    vertices, faces, offset = [], [], 0
+    for v, f in meshes:
+        vertices.append(v)
+        faces.append(f + offset)
+        offset += len(v)
+    v, f = np.concatenate(vertices), np.concatenate(faces)
+    v.flags.writeable = f.flags.writeable = False
+    return v, f
+
+
+@functools.cache
+def stand_mesh() -> tuple[np.ndarray, np.ndarray]:
+    """A target's stand in one mesh: a foot, a post and a plate the object sits on (a pillar would read
+    as a wall). One node instead of three: creating a node is most of what drawing a target costs."""
+    return _merged(
+        _cylinder_mesh(0.2, 0.0, 0.03),
+        _cylinder_mesh(0.035, 0.0, PEDESTAL_HEIGHT_M),
+        _cylinder_mesh(0.17, PEDESTAL_HEIGHT_M - 0.01, PEDESTAL_HEIGHT_M + 0.01),
+    )
+
+
+@functools.cache
+def bands_mesh() -> tuple[np.ndarray, np.ndarray]:
+    """A striped object's three dark bands, in one mesh (relative to the object's centre)."""
+    r = OBJECT_SIZE_M * 0.53
+    return _merged(*(_cylinder_mesh(r, dz - 0.0125, dz + 0.0125) for dz in (-0.08, 0.0, 0.08)))
+
+
 class FirstPersonScene:
     """Draws `ViewContent` into one client's own scene. Feature order: the scenario's (shape, colour,
-    texture in the shipped study); value index 0/1 of a feature picks how it looks."""
+    texture in the shipped study); value index 0/1 of a feature picks how it looks.
+
+    Cost (a frame loop serves every participant of a worker): a camera message only when the pose moved;
+    the walls' two meshes updated in place (new vertices and faces), not re-created; a target is 4–6
+    nodes (its frame, stand, object, bands, reach ring, label)."""
 
     def __init__(self, client: Any, eye_height_m: float, pose: tuple[float, float, float]) -> None:
         from viser import _messages
 
+        cache_prop_hints()
         self._client = client
         self._messages = _messages
         self._eye_height_m = eye_height_m
         self._walls: bytes | None = None
+        self._wall_handles: tuple[Any, Any] | None = None  # (/walls, /baseboard) while walls are drawn
         self._fog: tuple[float | None] | None = None  # the fog drawn, once known (first draw)
         self._targets: dict[str, TargetLook] = {}
+        self._camera: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # last sent
+        self._unflushed = True  # something was queued since the last flush
         scene = client.scene
         scene.set_up_direction("+z")
         scene.configure_default_lights(enabled=True, cast_shadow=False)
@@ -235,19 +319,26 @@ class FirstPersonScene:
             infinite_grid=False,
         )
         self._queue(self._messages.SetCameraFovMessage(VERTICAL_FOV_RAD))
+        self._queue(self._messages.SetCameraUpDirectionMessage((0.0, 0.0, 1.0)))
         self.set_camera(pose)
 
     def _queue(self, message: Any) -> None:
         # viser's camera setters cost ~35 ms p99 at 20 participants; queuing the same messages on the
         # connection costs ~7 (DESIGN §6). Private API of the pinned viser 1.1.1, held by a test.
         self._client._websock_connection.queue_message(message)
+        self._unflushed = True
 
-    def set_camera(self, pose: tuple[float, float, float]) -> None:
+    def set_camera(self, pose: tuple[float, float, float]) -> bool:
+        """Queue the camera for `pose`, if it moved since the last one sent; True if queued."""
         position, look_at = camera_pose(pose, self._eye_height_m)
+        camera = (tuple(float(v) for v in position), tuple(float(v) for v in look_at))
+        if camera == self._camera:
+            return False
+        self._camera = camera
         m = self._messages
-        self._queue(m.SetCameraPositionMessage(tuple(float(v) for v in position)))
-        self._queue(m.SetCameraLookAtMessage(tuple(float(v) for v in look_at)))
-        self._queue(m.SetCameraUpDirectionMessage((0.0, 0.0, 1.0)))
+        self._queue(m.SetCameraPositionMessage(camera[0]))
+        self._queue(m.SetCameraLookAtMessage(camera[1]))
+        return True
 
     def _draw_sky(self, fog_radius_m: float | None) -> None:
         scene = self._client.scene
@@ -260,25 +351,37 @@ class FirstPersonScene:
             scene.set_background_image(np.full((4, 4, 3), FOG_RGB, dtype=np.uint8), format="png")
             scene.configure_fog(FOG_NEAR_FRACTION * fog_radius_m, fog_radius_m, color=_linear_rgb(FOG_RGB))
 
+    def _draw_walls(self, walls: bytes) -> None:
+        scene = self._client.scene
+        if not walls:
+            if self._wall_handles is not None:
+                scene.remove_by_name("/walls")
+                scene.remove_by_name("/baseboard")
+                self._wall_handles = None
+            return
+        panels = _panels_mesh(walls, BASEBOARD_M, WALL_HEIGHT_M), _panels_mesh(walls, 0.0, BASEBOARD_M)
+        if self._wall_handles is None:
+            self._wall_handles = tuple(
+                scene.add_mesh_simple(name, v, f, color=rgb, flat_shading=True, side="double")
+                for name, (v, f), rgb in zip(
+                    ("/walls", "/baseboard"), panels, (WALL_RGB, BASEBOARD_RGB), strict=True
+                )
+            )
+            return
+        with self._client.atomic():  # the browser never draws new vertices with old faces
+            for handle, (vertices, faces) in zip(self._wall_handles, panels, strict=True):
+                handle.vertices = vertices  # a props update each: cheaper than a node created again
+                handle.faces = faces
+
     def draw(self, content: ViewContent) -> None:
+        self._unflushed = True
         scene = self._client.scene
         if self._fog != (content.fog_radius_m,):
             self._fog = (content.fog_radius_m,)
             self._draw_sky(content.fog_radius_m)
         if content.walls != self._walls:
             self._walls = content.walls
-            if not content.walls:
-                scene.remove_by_name("/walls")
-                scene.remove_by_name("/baseboard")
-            else:
-                vertices, faces = _panels_mesh(content.walls, BASEBOARD_M, WALL_HEIGHT_M)
-                scene.add_mesh_simple(
-                    "/walls", vertices, faces, color=WALL_RGB, flat_shading=True, side="double"
-                )
-                vertices, faces = _panels_mesh(content.walls, 0.0, BASEBOARD_M)
-                scene.add_mesh_simple(
-                    "/baseboard", vertices, faces, color=BASEBOARD_RGB, flat_shading=True, side="double"
-                )
+            self._draw_walls(content.walls)
         now = {t.label: t for t in content.targets}
         for label in [lb for lb in self._targets if lb not in now]:
             scene.remove_by_name(f"/t/{label}")
@@ -294,17 +397,8 @@ class FirstPersonScene:
         scene = self._client.scene
         base = f"/t/{look.label}"
         scene.add_frame(base, show_axes=False, position=(look.x_m, look.y_m, 0.0))
-        # a stand: a foot, a post and a plate the object sits on (a pillar would read as a wall)
-        scene.add_cylinder(
-            f"{base}/foot", radius=0.2, height=0.03, color=STAND_RGB, position=(0.0, 0.0, 0.015)
-        )
-        scene.add_cylinder(
-            f"{base}/pedestal", radius=0.035, height=PEDESTAL_HEIGHT_M, color=STAND_RGB,
-            position=(0.0, 0.0, PEDESTAL_HEIGHT_M / 2),
-        )  # fmt: skip
-        scene.add_cylinder(
-            f"{base}/plate", radius=0.17, height=0.02, color=STAND_RGB, position=(0.0, 0.0, PEDESTAL_HEIGHT_M)
-        )
+        vertices, faces = stand_mesh()
+        scene.add_mesh_simple(f"{base}/stand", vertices, faces, color=STAND_RGB)
         shape, colour, texture = [*look.values, None, None, None][:3]
         rgb = GREY if colour is None else PALETTE[colour % len(PALETTE)]
         z = PEDESTAL_HEIGHT_M + OBJECT_SIZE_M / 2
@@ -321,11 +415,8 @@ class FirstPersonScene:
         else:
             scene.add_box(f"{base}/object", color=rgb, dimensions=(OBJECT_SIZE_M,) * 3, position=(0, 0, z))
         if texture == 0:  # striped: dark bands around the object
-            for i, dz in enumerate((-0.08, 0.0, 0.08)):
-                scene.add_cylinder(
-                    f"{base}/band{i}", radius=OBJECT_SIZE_M * 0.53, height=0.025, color=(25, 25, 25),
-                    position=(0, 0, z + dz),
-                )  # fmt: skip
+            vertices, faces = bands_mesh()
+            scene.add_mesh_simple(f"{base}/bands", vertices, faces, color=(25, 25, 25), position=(0, 0, z))
         if look.in_active:  # in reach: a ring round the plate, in view where the object is
             scene.add_cylinder(
                 f"{base}/reach", radius=0.26, height=0.025, color=REACH_RGB,
@@ -339,7 +430,10 @@ class FirstPersonScene:
         )
 
     def flush(self) -> None:
-        self._client.flush()
+        """Send what was queued now (a frame that queued nothing sends nothing)."""
+        if self._unflushed:
+            self._unflushed = False
+            self._client.flush()
 
 
 def _linear_rgb(rgb: tuple[int, int, int]) -> tuple[int, int, int]:

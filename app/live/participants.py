@@ -195,9 +195,9 @@ class Hunt:
         if result.done:
             self._end(result.end_reason)
 
-    def stop(self) -> None:
+    def stop(self, reason: str = "stopped") -> None:
         if not self.done:
-            self._end("stopped")
+            self._end(reason)
 
     def _end(self, reason: str) -> None:
         self.end_reason = reason
@@ -345,6 +345,11 @@ class ParticipantHub:
             self._dirty.add(participant_id)
         self._wake.set()
 
+    @property
+    def n_hunts(self) -> int:
+        with self._lock:
+            return len(self._hunts)
+
     def hunt(self, participant_id: str) -> Hunt | None:
         with self._lock:
             return self._hunts.get(participant_id)
@@ -361,7 +366,8 @@ class ParticipantHub:
             hunt.publish()
         return was_running
 
-    def close(self) -> None:
+    def close(self, reason: str = "stopped") -> None:
+        """Stop the frame loop and every hunt (their logs end with `reason`), then the viser server."""
         self._stop.set()
         self._wake.set()
         self._thread.join(timeout=5)
@@ -370,7 +376,7 @@ class ParticipantHub:
             self._hunts.clear()
         for hunt in hunts:
             with hunt.lock:
-                hunt.stop()
+                hunt.stop(reason)
         with contextlib.redirect_stdout(io.StringIO()):
             self.server.stop()
 

@@ -380,14 +380,35 @@ class StudyRunner:
                 self._interrupted(protocol, progress, self._n_trials(step))
                 self._save(p, protocol, progress)
             elif isinstance(step, ActiveStep) and progress["running_episode"] is not None:
-                if stop_active is not None:
-                    stop_active(p.id)
-                progress["running_episode"] = None
-                progress["episode"] += 1
-                self._interrupted(protocol, progress, len(step.conditions))
-                # the next hunt's start page says why it starts again (or why one was skipped)
-                progress["notice"] = "hunt_repeated" if protocol.on_interrupt == "repeat" else "hunt_skipped"
-                self._save(p, protocol, progress)
+                stopped_here = bool(stop_active(p.id)) if stop_active is not None else False
+                if not stopped_here:
+                    # not running in this process: the process that ran it died (another instance
+                    # behind the proxy, or this one before a restart): end its log where it was cut
+                    index = progress["running_episode"]
+                    self._store.end_open_episodes(progress["session_id"], CRASH_END_REASON, [index])
+                self._interrupt_active(p, protocol, progress, step)
+
+    def _interrupt_active(
+        self, p: Any, protocol: Protocol, progress: dict[str, Any], step: ActiveStep
+    ) -> None:
+        """The running hunt was cut (its log already ends): count it, then `on_interrupt` (caller locks)."""
+        progress["running_episode"] = None
+        progress.pop("running_worker", None)
+        progress["episode"] += 1
+        self._interrupted(protocol, progress, len(step.conditions))
+        # the next hunt's start page says why it starts again (or why one was skipped)
+        progress["notice"] = "hunt_repeated" if protocol.on_interrupt == "repeat" else "hunt_skipped"
+        self._save(p, protocol, progress)
+
+    def hunt_lost(self, participant_id: str, episode_index: int) -> None:
+        """The process running the participant's hunt of `episode_index` died and its log was ended
+        (`stopped`): the protocol's `on_interrupt` applies, as after a reload."""
+        with self._lock(participant_id):
+            p, protocol, progress = self._fresh(self._store.get_participant(participant_id))
+            if progress["running_episode"] != episode_index:
+                return  # already counted (a reload, or its own end)
+            step = self._current(protocol, progress, ActiveStep)
+            self._interrupt_active(p, protocol, progress, step)
 
     def _interrupted(self, protocol: Protocol, progress: dict[str, Any], n_trials: int) -> None:
         if protocol.on_interrupt == "repeat":

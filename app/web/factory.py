@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import threading
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI, Request, WebSocket
 from fastapi.concurrency import run_in_threadpool
@@ -62,7 +63,9 @@ def recover_after_crash(store, runner, worker_id: str) -> None:
         log.warning("participant %s: hunt (episode %d) was cut when the server stopped", participant, index)
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
+def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = False) -> FastAPI:
+    """The app. `warm_hunt_workers`: start the hunts' worker processes at once (`serve` does), not at the
+    first participant's hunt."""
     settings = settings or default_settings()
 
     @asynccontextmanager
@@ -84,19 +87,37 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             store, max_runs=settings.max_runs, run_id_prefix=settings.worker_id, limits=limits
         )
         app.state.uploads = runs.Uploads()
-        from app.live.participants import ParticipantHub
+        from app.live.hunts import Hunts
         from app.study.runner import StudyRunner
 
         await run_in_threadpool(study.ensure_demo_study, store)
         app.state.study_runner = StudyRunner(store, worker_id=settings.worker_id)
         await run_in_threadpool(recover_after_crash, store, app.state.study_runner, settings.worker_id)
-        app.state.hub = await run_in_threadpool(ParticipantHub, store, app.state.study_runner.active_done)
+        runner = app.state.study_runner
+
+        def hunt_lost(participant_id: str, spec: Any) -> None:
+            # its worker died: the log ends after the last committed step, then on_interrupt applies
+            store.end_open_episodes(spec.session_id, "stopped", [spec.episode_index])
+            runner.hunt_lost(participant_id, spec.episode_index)
+
+        app.state.hunts = await run_in_threadpool(
+            lambda: Hunts(
+                store,
+                url,
+                workers=settings.hunt_worker_count,
+                on_done=runner.active_done,
+                on_lost=hunt_lost,
+                name=settings.worker_id or "hunts",
+            )
+        )
         threading.Thread(target=_warm_up, name="warm-up", daemon=True).start()
+        if warm_hunt_workers:
+            threading.Thread(target=app.state.hunts.warm, name="hunt-workers", daemon=True).start()
         try:
             yield
         finally:
             await run_in_threadpool(app.state.runs.close)
-            await run_in_threadpool(app.state.hub.close)
+            await run_in_threadpool(app.state.hunts.close)
             await run_in_threadpool(store.close)
 
     app = FastAPI(

@@ -14,10 +14,12 @@
 | max_upload_bytes | TREASUREHUNT_MAX_UPLOAD_BYTES | 2 MB per uploaded file |
 | allowed_origins | TREASUREHUNT_ALLOWED_ORIGINS | more origins for websockets (JSON list): a proxy's |
 | worker_id | TREASUREHUNT_WORKER_ID | none; `w1` makes run ids `w1-…` (several processes, docs/app.md) |
+| hunt_workers | TREASUREHUNT_HUNT_WORKERS | one per core: processes the hunts run in (0: none) |
 """
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 from pathlib import Path
 from typing import Annotated
@@ -47,6 +49,12 @@ class Settings(BaseSettings):
     # with several app processes behind one proxy: each process's name, put in front of its run ids so
     # the proxy can send a run's requests and websockets to the process that holds it (docs/app.md)
     worker_id: str = Field("", pattern=r"^[a-z0-9]{0,16}$")
+    # the participants' hunts run in this many worker processes (app.live.hunts); None: one per core
+    hunt_workers: int | None = Field(None, ge=0, le=64)
+
+    @property
+    def hunt_worker_count(self) -> int:
+        return (os.cpu_count() or 1) if self.hunt_workers is None else self.hunt_workers
 
     @field_validator("static_dir")
     @classmethod

@@ -45,6 +45,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 from starlette.requests import HTTPConnection
 from starlette.websockets import WebSocketDisconnect
 
+from app.live.hunts import HuntsUnavailable
 from app.study.protocol import SHIPPED, ProtocolError, load_protocol, parse_protocol_text
 from app.study.runner import NotCurrent, Refused, StudyClosed, TooEarly
 from app.web.auth import AdminDep, is_admin, origin_allowed
@@ -221,15 +222,15 @@ async def enter(request: Request, response: Response, study_id: str, body: Enter
         max_age=60 * 60 * 24 * 30,
     )
     # a recruitment id entering again resumes: what a reload interrupts, its other browser interrupted
-    await run_in_threadpool(lambda: runner.resume(participant, stop_active=request.app.state.hub.stop))
+    await run_in_threadpool(lambda: runner.resume(participant, stop_active=request.app.state.hunts.stop))
     return await run_in_threadpool(runner.view, participant)
 
 
 @router.post("/api/study/{study_id}/resume")
 async def resume(request: Request, study_id: str) -> dict[str, Any]:
     participant = await run_in_threadpool(_participant, request, study_id)
-    runner, hub = request.app.state.study_runner, request.app.state.hub
-    await run_in_threadpool(lambda: runner.resume(participant, stop_active=hub.stop))
+    runner, hunts = request.app.state.study_runner, request.app.state.hunts
+    await run_in_threadpool(lambda: runner.resume(participant, stop_active=hunts.stop))
     return await run_in_threadpool(runner.view, participant)
 
 
@@ -289,8 +290,7 @@ async def debrief(request: Request, study_id: str, body: DebriefIn) -> dict[str,
 async def fullscreen(request: Request, study_id: str, body: FullscreenIn) -> Response:
     """A fullscreen change the page saw; stored with the server's time (and the hunt's, if one runs)."""
     participant = await run_in_threadpool(_participant, request, study_id)
-    hunt = request.app.state.hub.hunt(participant.id)
-    hunt_t_s = getattr(hunt, "t_s", None) if hunt is not None else None
+    hunt_t_s = await run_in_threadpool(request.app.state.hunts.t_s, participant.id)
     await run_in_threadpool(request.app.state.study_runner.fullscreen, participant, body.state, hunt_t_s)
     return Response(status_code=204)
 
@@ -298,11 +298,12 @@ async def fullscreen(request: Request, study_id: str, body: FullscreenIn) -> Res
 @router.post("/api/study/{study_id}/active/start")
 async def active_start(request: Request, study_id: str) -> dict[str, Any]:
     participant = await run_in_threadpool(_participant, request, study_id)
-    runner, hub = request.app.state.study_runner, request.app.state.hub
+    runner, hunts = request.app.state.study_runner, request.app.state.hunts
     spec = await run_in_threadpool(_call, runner.active_trial, participant)
-    hunt = await run_in_threadpool(hub.start, spec)
-    with hunt.lock:
-        hud = hunt.hud()
+    try:
+        hud = await run_in_threadpool(hunts.start, spec)
+    except HuntsUnavailable as exc:
+        raise HTTPException(503, str(exc), headers={"Retry-After": "5"}) from None
     return {"viser_path": f"/ws/study/{study_id}/viser", "hud": hud}
 
 
@@ -318,9 +319,9 @@ async def hunt_socket(websocket: WebSocket, study_id: str) -> None:
         await websocket.accept()
         await websocket.close(code=4000 + exc.status_code, reason=exc.detail[:120])
         return
-    hub = websocket.app.state.hub
-    hunt = hub.hunt(participant.id)
-    if hunt is None:
+    hunts = websocket.app.state.hunts
+    first = hunts.hud(participant.id)
+    if first is None:
         await websocket.accept()
         await websocket.close(code=4409, reason="no hunt is running: start it first")
         return
@@ -328,7 +329,7 @@ async def hunt_socket(websocket: WebSocket, study_id: str) -> None:
     loop = asyncio.get_running_loop()
     huds: asyncio.Queue[dict[str, Any]] = asyncio.Queue(maxsize=64)
 
-    def listener(hud: dict[str, Any]) -> None:  # the hub's thread: hand over to this loop
+    def listener(hud: dict[str, Any]) -> None:  # a hub's or a worker reader's thread: hand over
         def put() -> None:
             if huds.full():
                 huds.get_nowait()  # keep the latest: a HUD replaces the one before
@@ -336,9 +337,9 @@ async def hunt_socket(websocket: WebSocket, study_id: str) -> None:
 
         loop.call_soon_threadsafe(put)
 
-    with hunt.lock:
-        hunt.hud_listeners.append(listener)
-        first = hunt.hud()
+    unsubscribe = hunts.subscribe(participant.id, listener)
+    latest = hunts.hud(participant.id)  # a HUD between the first look and subscribing is not lost
+    first = latest if latest is not None else first
 
     async def push() -> None:
         await websocket.send_json(first)
@@ -363,15 +364,16 @@ async def hunt_socket(websocket: WebSocket, study_id: str) -> None:
                 errors = [f"{'.'.join(map(str, e['loc'])) or 'message'}: {e['msg']}" for e in exc.errors()]
                 await websocket.send_json({"type": "error", "detail": "; ".join(errors)[:300]})
                 continue
-            # no hunt.lock here: the keyboard strategy has its own, and a step must not stall this loop
+            # keys go down the worker's pipe at once (no reply awaited): a step must not stall this loop
             try:
                 if isinstance(command, Keys):
-                    if hunt.press(command.forward, command.turn):
-                        hub.nudge(participant.id)
+                    hunts.keys(participant.id, command.forward, command.turn)
                 elif isinstance(command, Reveal):
-                    hunt.reveal(command.target)
+                    await run_in_threadpool(hunts.reveal, participant.id, command.target)
                 else:
-                    hunt.classify(command.target, command.label)
+                    await run_in_threadpool(hunts.classify, participant.id, command.target, command.label)
+            except HuntsUnavailable as exc:
+                await websocket.send_json({"type": "error", "detail": str(exc)[:300]})
             except ValueError as exc:
                 await websocket.send_json({"type": "error", "detail": str(exc)[:300]})
 
@@ -388,23 +390,26 @@ async def hunt_socket(websocket: WebSocket, study_id: str) -> None:
             group.start_soon(until_done, push)
             group.start_soon(until_done, receive)
     finally:
-        with contextlib.suppress(ValueError):
-            hunt.hud_listeners.remove(listener)
-        hunt.press(0, 0)  # a dropped connection must not leave the avatar walking
+        unsubscribe()
+        hunts.keys(participant.id, 0, 0)  # a dropped connection must not leave the avatar walking
         with contextlib.suppress(Exception):  # already closed by the browser
             await websocket.close(code=1000)
 
 
 async def resolve_participant_view(study_id: str, websocket: WebSocket) -> tuple[int, dict[str, str]] | None:
-    """For the viser relay: the hub's port and a one-time binding nonce for this participant."""
+    """For the viser relay: the port of the process holding the participant's hunt (a worker's viser
+    server) and a one-time binding nonce for this participant."""
     from app.live.participants import BIND_HEADER
 
     try:
         participant = await run_in_threadpool(_participant, websocket, study_id)
     except HTTPException:
         return None
-    hub = websocket.app.state.hub
-    return hub.port, {BIND_HEADER: hub.bind_nonce(participant.id)}
+    try:
+        port, nonce = await run_in_threadpool(websocket.app.state.hunts.view_target, participant.id)
+    except HuntsUnavailable:
+        return None
+    return port, {BIND_HEADER: nonce}
 
 
 # -- the experimenter's study management ---------------------------------------------------------------
@@ -551,7 +556,7 @@ async def exclude_or_delete(
     withdrawal; a running hunt is stopped, then their sessions and the replays of them are deleted."""
     from app.store import UnknownParticipant
 
-    store, hub = request.app.state.store, request.app.state.hub
+    store, hunts = request.app.state.store, request.app.state.hunts
 
     def change() -> dict[str, Any]:
         try:
@@ -564,7 +569,7 @@ async def exclude_or_delete(
             if action == "exclude":
                 p = store.exclude_participant(p.id, by=body.by, reason=body.reason)
             else:
-                hub.stop(p.id)  # its sink must not write into a deleted session
+                hunts.stop(p.id)  # its sink must not write into a deleted session
                 p = store.delete_participant_data(p.id, by=body.by, reason=body.reason)
         except ValueError as exc:
             raise HTTPException(422, str(exc)) from None

@@ -52,6 +52,15 @@ def app_server(tmp_path):
 
 
 @pytest.fixture
+def local_app_server(tmp_path):
+    """The app with the hunts in its own process (`hunt_workers=0`): tests that steer by a hunt's truth."""
+    settings = Settings(data_dir=tmp_path / "data", admin_token=ADMIN_TOKEN, hunt_workers=0)
+    server = LiveServer(settings).start()
+    yield server
+    server.stop()
+
+
+@pytest.fixture
 def shots(tmp_path) -> Path:
     out = Path(os.environ.get("TREASUREHUNT_SCREENSHOT_DIR") or tmp_path / "shots")
     out.mkdir(parents=True, exist_ok=True)

@@ -116,9 +116,9 @@ def reveal(page, n: int) -> None:
         )
 
 
-def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, app_server, shots):
+def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, local_app_server, shots):
     r = httpx.post(
-        app_server.url + "/api/studies",
+        local_app_server.url + "/api/studies",
         headers={"Authorization": f"Bearer {ADMIN_TOKEN}"},
         data={"study_id": "views"},
         files={"file": ("views.json", json.dumps(PROTOCOL).encode())},
@@ -127,10 +127,10 @@ def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, app_server, s
     page = browser.new_page(viewport={"width": 800, "height": 600})
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(app_server.url + "/study/views?pid=V1")
+    page.goto(local_app_server.url + "/study/views?pid=V1")
     page.wait_for_selector("#agree")
     page.click("#agree")
-    hub = app_server.app.state.hub
+    hub = local_app_server.app.state.hunts.local_hub
     for i, condition in enumerate(CONDITIONS):
         page.set_viewport_size({"width": 800, "height": 600})
         page.wait_for_function(
@@ -143,7 +143,7 @@ def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, app_server, s
         page.wait_for_function(
             "() => document.querySelector('#view-hint').hidden", timeout=60_000, polling=100
         )
-        participant = app_server.app.state.store.list_participants("views")[0]
+        participant = local_app_server.app.state.store.list_participants("views")[0]
         hunt = hub.hunt(participant.id)
         if condition in ("money", "fog"):  # an object in reach, some of its features read
             x, y, _ = hunt.pose

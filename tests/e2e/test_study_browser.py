@@ -59,13 +59,13 @@ def pass_device_check(page) -> None:
     page.click("#device-continue")
 
 
-def test_the_demo_study_in_a_browser(browser, app_server, shots):
+def test_the_demo_study_in_a_browser(browser, local_app_server, shots):
     page = browser.new_page(viewport={"width": 1100, "height": 680})
     # this test steers in the window it sets: the hunt's fullscreen is left to test_online_study.py
     page.add_init_script("Element.prototype.requestFullscreen = function () { return Promise.resolve(); };")
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(app_server.url + "/study/demo?pid=E2E-1")
+    page.goto(local_app_server.url + "/study/demo?pid=E2E-1")
     wait_screen(page, "I agree")
     page.screenshot(path=str(shots / "study-consent.png"))
     page.click("#agree")
@@ -110,9 +110,9 @@ def test_the_demo_study_in_a_browser(browser, app_server, shots):
     wait_screen(page, "Hunt 1 of 1", 30_000)
     page.screenshot(path=str(shots / "study-hunt-start.png"))
 
-    store = app_server.app.state.store
+    store = local_app_server.app.state.store
     participant = store.list_participants("demo")[0]
-    hub = app_server.app.state.hub
+    hub = local_app_server.app.state.hunts.local_hub
 
     def hold(key: str, seconds: float) -> None:
         # The page's own keydown/keyup handlers, timed inside the page: under software WebGL each
@@ -222,7 +222,7 @@ def test_the_demo_study_in_a_browser(browser, app_server, shots):
 
     # the experimenter sees the study and this participant's progress
     admin = browser.new_page(viewport={"width": 1280, "height": 800})
-    admin.goto(app_server.url + "/admin")
+    admin.goto(local_app_server.url + "/admin")
     admin.fill("input[name=token]", ADMIN_TOKEN)
     admin.click("button[type=submit]")
     admin.wait_for_selector("#studies a[data-study='demo']")

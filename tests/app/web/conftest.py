@@ -48,6 +48,16 @@ def admin_headers() -> dict[str, str]:
 
 @pytest.fixture
 def live_server(settings):
+    """The app on a real port; participants' hunts in worker processes (the default: one per core)."""
     server = LiveServer(settings).start()
+    yield server
+    server.stop()
+
+
+@pytest.fixture
+def local_server(settings):
+    """The app on a real port with the hunts in its own process (`hunt_workers=0`), for tests that read a
+    hunt's truth to steer it (`server.app.state.hunts.local_hub.hunt(participant_id)`)."""
+    server = LiveServer(settings.model_copy(update={"hunt_workers": 0})).start()
     yield server
     server.stop()

@@ -30,10 +30,10 @@ def protocol(condition: str) -> dict:
     }
 
 
-def start(live_server, admin_headers, condition: str):
+def start(local_server, admin_headers, condition: str):
     """A participant with a running hunt: (client, hunt, viser_path, cookie headers)."""
     study = f"view-{condition}"
-    with participant_client(live_server.url) as admin:
+    with participant_client(local_server.url) as admin:
         r = admin.post(
             "/api/studies",
             headers=admin_headers,
@@ -41,20 +41,20 @@ def start(live_server, admin_headers, condition: str):
             files={"file": ("p.json", json.dumps(protocol(condition)).encode())},
         )
         assert r.status_code == 201, r.text
-    client = participant_client(live_server.url)
+    client = participant_client(local_server.url)
     walk_to_active(client, study)
     started = client.post(f"/api/study/{study}/active/start").json()
-    participant = live_server.app.state.store.list_participants(study)[0]
-    hunt = live_server.app.state.hub.hunt(participant.id)
+    participant = local_server.app.state.store.list_participants(study)[0]
+    hunt = local_server.app.state.hunts.local_hub.hunt(participant.id)
     return client, study, hunt, started["viser_path"], {"Cookie": cookie_header(client)}
 
 
 @pytest.mark.parametrize("condition", ["fog", "none"])
-def test_fog_is_drawn_under_fog_only_and_meets_the_sky(live_server, admin_headers, condition):
-    client, _, hunt, path, headers = start(live_server, admin_headers, condition)
+def test_fog_is_drawn_under_fog_only_and_meets_the_sky(local_server, admin_headers, condition):
+    client, _, hunt, path, headers = start(local_server, admin_headers, condition)
     with (
         contextlib.closing(client),
-        open_probe(live_server.ws_url + path, extra_headers=headers, origin=live_server.url) as probe,
+        open_probe(local_server.ws_url + path, extra_headers=headers, origin=local_server.url) as probe,
     ):
         probe.wait_for(lambda s: "/floor" in s.nodes and s.of_type("FogMessage"), timeout_s=10)
         state = probe.snapshot()
@@ -74,14 +74,14 @@ def test_fog_is_drawn_under_fog_only_and_meets_the_sky(live_server, admin_header
         assert not fog["enabled"]
 
 
-def test_touching_a_wall_and_the_heading_reach_the_hud(live_server, admin_headers):
-    client, study, hunt, path, headers = start(live_server, admin_headers, "none")
+def test_touching_a_wall_and_the_heading_reach_the_hud(local_server, admin_headers):
+    client, study, hunt, path, headers = start(local_server, admin_headers, "none")
     huds = []
     with (
         contextlib.closing(client),
-        open_probe(live_server.ws_url + path, extra_headers=headers, origin=live_server.url),
+        open_probe(local_server.ws_url + path, extra_headers=headers, origin=local_server.url),
         wsc.connect(
-            f"{live_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=live_server.url
+            f"{local_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=local_server.url
         ) as ws,
     ):
         deadline = time.monotonic() + 15
@@ -104,13 +104,13 @@ def test_touching_a_wall_and_the_heading_reach_the_hud(live_server, admin_header
     assert abs((huds[-1]["heading_deg"] - display + 180) % 360 - 180) <= 10
 
 
-def test_a_label_counts_the_features_read(live_server, admin_headers):
-    client, study, hunt, path, headers = start(live_server, admin_headers, "none")
+def test_a_label_counts_the_features_read(local_server, admin_headers):
+    client, study, hunt, path, headers = start(local_server, admin_headers, "none")
     with (
         contextlib.closing(client),
-        open_probe(live_server.ws_url + path, extra_headers=headers, origin=live_server.url) as probe,
+        open_probe(local_server.ws_url + path, extra_headers=headers, origin=local_server.url) as probe,
         wsc.connect(
-            f"{live_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=live_server.url
+            f"{local_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=local_server.url
         ) as ws,
     ):
         x, y, _ = hunt.pose

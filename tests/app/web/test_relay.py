@@ -125,11 +125,19 @@ def test_a_frame_bomb_is_refused_before_decoding_and_everyone_else_is_still_serv
     with participant_client(live_server.url) as victim, participant_client(live_server.url) as attacker:
         url, headers = hunting(live_server, victim, study, "P1")
         _, attacker_headers = hunting(live_server, attacker, study, "P2")
-        with open_probe(url, extra_headers=headers, origin=live_server.url) as view:
+        with (
+            open_probe(url, extra_headers=headers, origin=live_server.url) as view,
+            wsc.connect(
+                f"{live_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=live_server.url
+            ) as app_socket,
+        ):
             view.wait_for(lambda s: "/floor" in s.nodes, timeout_s=20)
+            # the victim turns on the spot: the view gets a frame with a new camera each 1/30 s (a view
+            # whose camera and scene do not change is sent nothing)
+            app_socket.send(json.dumps({"type": "keys", "forward": 0, "turn": 1}))
             targets = {
                 f"{live_server.ws_url}/ws/viser/{run_id}": None,  # anyone: run ids are public
-                url: attacker_headers,  # a participant of the same study, on the shared viser server
+                url: attacker_headers,  # a participant of the same study (their viser socket, the same relay)
             }
             for target, target_headers in targets.items():
                 frames_before = len(view.state.frames)
@@ -140,6 +148,7 @@ def test_a_frame_bomb_is_refused_before_decoding_and_everyone_else_is_still_serv
                 t0 = time.perf_counter()
                 assert httpx.get(live_server.url + "/api/catalog", timeout=30).status_code == 200
                 get_ms = (time.perf_counter() - t0) * 1e3
+                app_socket.send(json.dumps({"type": "keys", "forward": 0, "turn": 1}))  # held: repeated
                 view.wait_for(lambda s, n=frames_before: len(s.frames) > n + 5, timeout_s=20)
                 print(f"after the bomb to {target}: GET {get_ms:.1f} ms, the view still drawing")
             assert not view.state.closed
@@ -148,24 +157,25 @@ def test_a_frame_bomb_is_refused_before_decoding_and_everyone_else_is_still_serv
 
 
 def replay_buffer_size(server) -> int:
-    return len(server.app.state.hub.server._websock_server._broadcast_buffer.message_from_id)
+    return len(server.app.state.hunts.local_hub.server._websock_server._broadcast_buffer.message_from_id)
 
 
-def test_what_one_participant_sends_never_reaches_another_nor_the_replay_buffer(live_server, admin_headers):
+def test_what_one_participant_sends_never_reaches_another_nor_the_replay_buffer(local_server, admin_headers):
+    """Both on one viser server (the hunts in the app's process: the case where it could)."""
     first, second = (
-        make_study(live_server, admin_headers, "one"),
-        make_study(live_server, admin_headers, "two"),
+        make_study(local_server, admin_headers, "one"),
+        make_study(local_server, admin_headers, "two"),
     )
-    with participant_client(live_server.url) as a, participant_client(live_server.url) as b:
-        url_a, headers_a = hunting(live_server, a, first, "P3")
-        url_b, headers_b = hunting(live_server, b, second, "P4")
+    with participant_client(local_server.url) as a, participant_client(local_server.url) as b:
+        url_a, headers_a = hunting(local_server, a, first, "P3")
+        url_b, headers_b = hunting(local_server, b, second, "P4")
         with (
-            open_probe(url_b, extra_headers=headers_b, origin=live_server.url) as view_b,
-            open_probe(url_a, extra_headers=headers_a, origin=live_server.url) as view_a,
+            open_probe(url_b, extra_headers=headers_b, origin=local_server.url) as view_b,
+            open_probe(url_a, extra_headers=headers_a, origin=local_server.url) as view_a,
         ):
             for view in (view_a, view_b):
                 view.wait_for(lambda s: "/floor" in s.nodes, timeout_s=20)  # camera reports passed
-            buffered = replay_buffer_size(live_server)
+            buffered = replay_buffer_size(local_server)
             # viser messages the first-person view does not take: dropped, the sender carries on
             view_a.send({"type": "GuiFormDirtyMessage", "uuid": "small"})
             view_a.send({"type": "GuiUpdateMessage", "uuid": "x", "updates": {"value": 1}})
@@ -182,12 +192,12 @@ def test_what_one_participant_sends_never_reaches_another_nor_the_replay_buffer(
             frames_b = view_b.state
             assert not frames_b.of_type("GuiFormDirtyMessage"), "a participant's message reached another"
             assert frames_b.raw_bytes < 1_000_000, frames_b.raw_bytes
-            assert replay_buffer_size(live_server) == buffered
+            assert replay_buffer_size(local_server) == buffered
             assert not frames_b.closed
         # a participant arriving later downloads no one's messages either
-        with participant_client(live_server.url) as c:
-            url_c, headers_c = hunting(live_server, c, second, "P5")
-            with open_probe(url_c, extra_headers=headers_c, origin=live_server.url) as view_c:
+        with participant_client(local_server.url) as c:
+            url_c, headers_c = hunting(local_server, c, second, "P5")
+            with open_probe(url_c, extra_headers=headers_c, origin=local_server.url) as view_c:
                 view_c.wait_for(lambda s: "/floor" in s.nodes, timeout_s=20)
                 assert not view_c.state.of_type("GuiFormDirtyMessage")
                 assert view_c.state.raw_bytes < 1_000_000

@@ -39,8 +39,8 @@ PROTOCOL = {
 
 
 @pytest.fixture
-def study(live_server, admin_headers):
-    with participant_client(live_server.url) as admin:
+def study(local_server, admin_headers):
+    with participant_client(local_server.url) as admin:
         r = admin.post(
             "/api/studies",
             headers=admin_headers,
@@ -69,25 +69,25 @@ def _steer(hunt, goal_xy):
     return (1 if math.hypot(goal_xy[0] - x, goal_xy[1] - y) > 0.6 else 0), 0
 
 
-def test_a_fogged_trial_sends_nothing_hidden(live_server, study, admin_headers):
+def test_a_fogged_trial_sends_nothing_hidden(local_server, study, admin_headers):
     recorder = Recorder()
     app_messages: list[str] = []
-    with participant_client(live_server.url, recorder) as client:
+    with participant_client(local_server.url, recorder) as client:
         view = walk_to_active(client, study)
         assert view["condition"] == "fog" and "human-study" not in json.dumps(view)
         started = client.post(f"/api/study/{study}/active/start").json()
-        participant = live_server.app.state.store.list_participants(study)[0]
-        hunt = live_server.app.state.hub.hunt(participant.id)
+        participant = local_server.app.state.store.list_participants(study)[0]
+        hunt = local_server.app.state.hunts.local_hub.hunt(participant.id)
         scenario = hunt.episode.scenario
         frame = hunt.builder.frame
         goal = min(scenario.targets, key=lambda t: math.hypot(t.x_m - 1.0, t.y_m - 1.0))
         headers = {"Cookie": cookie_header(client)}
         with (
             open_probe(
-                live_server.ws_url + started["viser_path"], extra_headers=headers, origin=live_server.url
+                local_server.ws_url + started["viser_path"], extra_headers=headers, origin=local_server.url
             ) as probe,
             wsc.connect(
-                f"{live_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=live_server.url
+                f"{local_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=local_server.url
             ) as ws,
         ):
             revealed = classified = False
@@ -117,7 +117,7 @@ def test_a_fogged_trial_sends_nothing_hidden(live_server, study, admin_headers):
         assert view["kind"] == "done"
 
     # the log: one episode, in the robots' schema, with the reveal and the classification
-    store = live_server.app.state.store
+    store = local_server.app.state.store
     session_id = participant.progress["session_id"]
     (log,) = store.episode_logs(session_id)
     assert log.header["agent"]["name"] == "keyboard" and log.end["reason"] == "time_up"
@@ -126,7 +126,7 @@ def test_a_fogged_trial_sends_nothing_hidden(live_server, study, admin_headers):
     assert len(log.steps) == 90  # 9 s at 10 Hz: real time
 
     # review: the finished human episode replays in the observer view beside a robot, same world and seed
-    with participant_client(live_server.url) as admin:
+    with participant_client(local_server.url) as admin:
         body = {
             "replay_session": session_id,
             "replay_episode": 0,
@@ -135,7 +135,7 @@ def test_a_fogged_trial_sends_nothing_hidden(live_server, study, admin_headers):
         assert admin.post("/api/runs", json=body).status_code == 401
         r = admin.post("/api/runs", json=body, headers=admin_headers)
         assert r.status_code == 201, r.text
-        run = live_server.app.state.runs.get(r.json()["run_id"])
+        run = local_server.app.state.runs.get(r.json()["run_id"])
         assert [lane.strategy for lane in run.spec.lanes] == ["replay", "adaptive-switch"]
         assert run.spec.seed == log.header["seed"] and run.spec.condition == "fog"
 
@@ -196,22 +196,22 @@ def test_a_fogged_trial_sends_nothing_hidden(live_server, study, admin_headers):
         )
 
 
-def test_a_viser_connection_without_a_participant_gets_nothing(live_server, study):
-    with participant_client(live_server.url) as client:
+def test_a_viser_connection_without_a_participant_gets_nothing(local_server, study):
+    with participant_client(local_server.url) as client:
         walk_to_active(client, study)
         started = client.post(f"/api/study/{study}/active/start").json()
-        url = live_server.ws_url + started["viser_path"]
+        url = local_server.ws_url + started["viser_path"]
         # no cookie: refused by the relay
-        with open_probe(url, origin=live_server.url) as stranger:
+        with open_probe(url, origin=local_server.url) as stranger:
             stranger.wait_closed(timeout_s=5)
         # another participant, without a hunt, on the same shared viser server: only broadcast content
-        with participant_client(live_server.url) as other:
+        with participant_client(local_server.url) as other:
             other.post(f"/api/study/{study}/enter", json={"pid": "X", "consent": True})
             headers = {"Cookie": cookie_header(client)}
-            with open_probe(url, extra_headers=headers, origin=live_server.url) as owner:
+            with open_probe(url, extra_headers=headers, origin=local_server.url) as owner:
                 owner.wait_for(lambda s: "/floor" in s.nodes, timeout_s=10)
                 with open_probe(
-                    url, extra_headers={"Cookie": cookie_header(other)}, origin=live_server.url
+                    url, extra_headers={"Cookie": cookie_header(other)}, origin=local_server.url
                 ) as b:
                     time.sleep(1.0)
                     assert not any(n.startswith(("/t", "/walls", "/baseboard", "/floor")) for n in b.nodes), (

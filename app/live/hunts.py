@@ -1,0 +1,574 @@
+"""The participants' hunts as the web app sees them: in this process, or spread over worker processes.
+
+| part | what |
+|---|---|
+| `LocalHunts` | hunts in the process that holds it: a `ParticipantHub` (its loopback viser server and 30 Hz |
+|              | frame loop) and the calls the web app makes, by participant id; what a hunt tells (its HUD, |
+|              | its end) goes to two callbacks |
+| `worker_main` | a worker process: its own store connection, a `LocalHunts`, and a pipe to the app |
+| `WorkerProcess` | the app's end of one worker: starts it, calls it, reads what it tells, sees it die |
+| `Hunts` | what the routes use: routes each participant to a worker (or to a `LocalHunts` here when |
+|         | `workers=0`), keeps their latest HUD and the HUD listeners of their sockets, and handles a |
+|         | worker's death |
+
+Why workers: one Python process runs one core at a time (the GIL), and at 20 participants the steps,
+the per-client scenes, viser's serialisation and compression and the relay's byte pumping all compete for
+it (issue 18: p99 113 ms a frame). A worker holds the hunts it was given — their episodes, viser server,
+frame loop and store sink — and the app process keeps the HTTP routes, the relay and the study runner.
+The relay connects a participant's viser socket to the port of their worker (`view_target`), and their
+key messages go down the worker's pipe.
+
+Routing: a participant is given a worker the first time they need one (their viser socket or their hunt's
+start): the live worker with the fewest running hunts, a new one only when every live worker already has
+hunts (so a test or a pilot with one participant starts one process). They keep it while it lives.
+
+A worker that dies (killed, out of memory) is seen by its pipe closing: each of its running hunts gets an
+end row `stopped` after its last committed step (its sink commits every second and at the end, so at
+most the last second of steps is lost), the study runner applies the protocol's `on_interrupt`
+(`on_lost`), the participant's sockets are told `ended: stopped`, and a new worker is started in its place
+(after 1 s, doubling up to 30 s while starts keep failing).
+
+The pipe carries pickled tuples: `("call", id, method, args)` → `("ret", id, ok, value)`;
+`("keys", participant, forward, turn)` one way (no reply: a key must not wait); from the worker
+`("ready", port)`, `("hud", participant, hud)` and `("done", participant, episode_index)`, in the order
+the worker's hub made them (so the runner has moved on before the page reads `ended`).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import contextlib
+import itertools
+import logging
+import multiprocessing
+import os
+import threading
+import time
+import weakref
+from collections.abc import Callable
+from typing import Any
+
+log = logging.getLogger("treasurehunt.hunts")
+
+HudListener = Callable[[dict[str, Any]], None]
+READY_TIMEOUT_S = 120.0  # a worker imports numpy, viser, the simulator: ~2 s alone, far more on a busy box
+CALL_TIMEOUT_S = 30.0
+RESTART_DELAY_S = (1.0, 30.0)  # first delay, cap (doubling while restarts fail)
+
+
+class HuntsUnavailable(RuntimeError):
+    """No worker can take a hunt now (all of them are restarting)."""
+
+
+class LocalHunts:
+    """Hunts in this process, by participant id (a worker's, or the app's own when `workers=0`)."""
+
+    def __init__(
+        self,
+        store: Any,
+        on_done: Callable[[str, int], None],
+        on_hud: Callable[[str, dict[str, Any]], None],
+    ) -> None:
+        from app.live.participants import ParticipantHub
+
+        self._on_hud = on_hud
+        self._forwarded: weakref.WeakSet = weakref.WeakSet()  # hunts whose HUDs go to on_hud
+        self.hub = ParticipantHub(store, on_done)
+
+    @property
+    def port(self) -> int:
+        return self.hub.port
+
+    def start(self, spec: Any) -> dict[str, Any]:
+        hunt = self.hub.start(spec)
+        participant = spec.participant_id
+        with hunt.lock:
+            if hunt not in self._forwarded:  # a start of the running trial finds the same hunt
+                self._forwarded.add(hunt)
+                hunt.hud_listeners.append(lambda hud: self._on_hud(participant, hud))
+            return hunt.hud()
+
+    def stop(self, participant_id: str) -> bool:
+        return self.hub.stop(participant_id)
+
+    def keys(self, participant_id: str, forward: int, turn: int) -> None:
+        hunt = self.hub.hunt(participant_id)
+        if hunt is not None and hunt.press(forward, turn):
+            self.hub.nudge(participant_id)
+
+    def reveal(self, participant_id: str, label: str) -> None:
+        hunt = self.hub.hunt(participant_id)
+        if hunt is not None:
+            hunt.reveal(label)
+
+    def classify(self, participant_id: str, label: str, value: str) -> None:
+        hunt = self.hub.hunt(participant_id)
+        if hunt is not None:
+            hunt.classify(label, value)
+
+    def t_s(self, participant_id: str) -> float | None:
+        hunt = self.hub.hunt(participant_id)
+        return None if hunt is None else hunt.t_s
+
+    def bind(self, participant_id: str) -> tuple[int, str]:
+        """(viser port, one-time nonce) for the participant's viser socket."""
+        return self.hub.port, self.hub.bind_nonce(participant_id)
+
+    def stats(self) -> dict[str, Any]:
+        """For benchmarks: this process's frame loop durations and CPU."""
+        from app.live.participants import FRAME_HZ
+
+        thread = next((t for t in threading.enumerate() if t.name == "participants"), None)
+        return {
+            "pid": os.getpid(),
+            "frame_times_s": list(self.hub.frame_times_s),
+            "frame_hz": FRAME_HZ,
+            "cpu_s": time.process_time(),
+            "frame_thread_native_id": getattr(thread, "native_id", None),
+            "hunts": self.hub.n_hunts,
+        }
+
+    def close(self, reason: str = "stopped") -> None:
+        self.hub.close(reason)
+
+
+# -- the worker process -------------------------------------------------------------------------------
+
+
+def worker_main(conn: Any, database_url: str, name: str) -> None:
+    """A worker process's entry point: serve `conn` until the app closes it or goes away."""
+    import signal
+
+    from app.store import Store
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the app stops us
+    logging.basicConfig(level=logging.WARNING, format=f"%(levelname)s [{name}] %(name)s: %(message)s")
+    send_lock = threading.Lock()
+
+    def send(message: tuple) -> None:
+        with send_lock, contextlib.suppress(OSError, EOFError, BrokenPipeError):
+            conn.send(message)
+
+    store = Store(database_url)
+    local = LocalHunts(
+        store,
+        on_done=lambda p, i: send(("done", p, i)),
+        on_hud=lambda p, hud: send(("hud", p, hud)),
+    )
+    calls = concurrent.futures.ThreadPoolExecutor(4, thread_name_prefix="worker-call")
+
+    def answer(call_id: int, method: str, args: tuple) -> None:
+        try:
+            send(("ret", call_id, True, getattr(local, method)(*args)))
+        except Exception as exc:  # the app re-raises it; ValueError keeps its type (a 4xx)
+            kind = "ValueError" if isinstance(exc, ValueError) else type(exc).__name__
+            send(("ret", call_id, False, (kind, str(exc))))
+
+    send(("ready", local.port))
+    reason = "stopped"
+    try:
+        while True:
+            try:
+                message = conn.recv()
+            except (EOFError, OSError):
+                reason = "crashed"  # the app died without closing us (kill -9): as its own recovery says
+                break
+            kind = message[0]
+            if kind == "keys":
+                with contextlib.suppress(Exception):
+                    local.keys(*message[1:])
+            elif kind == "call":
+                calls.submit(answer, *message[1:])
+            elif kind == "close":
+                break
+    finally:
+        calls.shutdown(wait=True)
+        local.close(reason)  # running hunts end, their rows committed
+        store.close()
+        with contextlib.suppress(OSError):
+            conn.close()
+
+
+class WorkerProcess:
+    """The app's end of one worker process."""
+
+    def __init__(
+        self,
+        slot: int,
+        database_url: str,
+        name: str,
+        on_hud: Callable[[str, dict[str, Any]], None],
+        on_done: Callable[[str, int], None],
+        on_death: Callable[[WorkerProcess], None],
+    ) -> None:
+        self.slot = slot
+        self.name = name
+        self._on_hud, self._on_done, self._on_death = on_hud, on_done, on_death
+        ctx = multiprocessing.get_context("spawn")  # never fork a process with threads
+        self._conn, child = ctx.Pipe(duplex=True)
+        self.process = ctx.Process(
+            target=worker_main, args=(child, database_url, name), name=name, daemon=True
+        )
+        self._send_lock = threading.Lock()
+        self._pending: dict[int, concurrent.futures.Future] = {}
+        self._ids = itertools.count()
+        self._ready = threading.Event()
+        self.port: int | None = None
+        self.alive = True
+        self.closing = False
+        self.process.start()
+        child.close()
+        self._reader = threading.Thread(target=self._read, name=f"{name}-reader", daemon=True)
+        self._reader.start()
+
+    def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> bool:
+        return self._ready.wait(timeout_s) and self.alive
+
+    def _send(self, message: tuple) -> None:
+        with self._send_lock:
+            self._conn.send(message)
+
+    def call(self, method: str, *args: Any, timeout_s: float = CALL_TIMEOUT_S) -> Any:
+        if not self.wait_ready():
+            raise HuntsUnavailable(f"hunt worker {self.name} is not running")
+        future: concurrent.futures.Future = concurrent.futures.Future()
+        call_id = next(self._ids)
+        self._pending[call_id] = future
+        try:
+            self._send(("call", call_id, method, args))
+        except (OSError, EOFError):
+            self._pending.pop(call_id, None)
+            raise HuntsUnavailable(f"hunt worker {self.name} is gone") from None
+        return future.result(timeout=timeout_s)
+
+    def keys(self, participant_id: str, forward: int, turn: int) -> None:
+        if self.alive and self._ready.is_set():
+            with contextlib.suppress(OSError, EOFError):
+                self._send(("keys", participant_id, forward, turn))
+
+    def _read(self) -> None:
+        while True:
+            try:
+                message = self._conn.recv()
+            except (EOFError, OSError):
+                break
+            except Exception:
+                log.exception("hunt worker %s: a message could not be read", self.name)
+                continue
+            kind = message[0]
+            try:
+                if kind == "hud":
+                    self._on_hud(message[1], message[2])
+                elif kind == "done":
+                    self._on_done(message[1], message[2])
+                elif kind == "ret":
+                    future = self._pending.pop(message[1], None)
+                    if future is not None:
+                        if message[2]:
+                            future.set_result(message[3])
+                        else:
+                            kind_name, text = message[3]
+                            error = (
+                                ValueError(text)
+                                if kind_name == "ValueError"
+                                else RuntimeError(f"hunt worker {self.name}: {kind_name}: {text}")
+                            )
+                            future.set_exception(error)
+                elif kind == "ready":
+                    self.port = message[1]
+                    self._ready.set()
+            except Exception:
+                log.exception("hunt worker %s: handling %r failed", self.name, kind)
+        self.alive = False
+        self._ready.set()  # wake anyone waiting: they see alive = False
+        for future in list(self._pending.values()):
+            future.set_exception(HuntsUnavailable(f"hunt worker {self.name} stopped"))
+        self._pending.clear()
+        with contextlib.suppress(Exception):
+            self.process.join(timeout=5)
+        if not self.closing:
+            self._on_death(self)
+
+    def close(self, timeout_s: float = 15.0) -> None:
+        """Stop the worker: its running hunts end `stopped` with their rows committed."""
+        self.closing = True
+        with contextlib.suppress(OSError, EOFError):
+            self._send(("close",))
+        self.process.join(timeout_s)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(5)
+        self._reader.join(timeout=5)
+        with contextlib.suppress(OSError):
+            self._conn.close()
+
+
+# -- what the routes use -----------------------------------------------------------------------------
+
+
+class Hunts:
+    """The participants' hunts (module docstring). `on_done(participant, episode_index)`: a hunt ended by
+    itself; `on_lost(participant, spec)`: a hunt's worker died under it (its log is not ended yet)."""
+
+    def __init__(
+        self,
+        store: Any,
+        database_url: str,
+        *,
+        workers: int,
+        on_done: Callable[[str, int], None],
+        on_lost: Callable[[str, Any], None],
+        name: str = "",
+    ) -> None:
+        from sqlalchemy.engine import make_url
+
+        from app.store.engine import is_memory_sqlite
+
+        if workers and is_memory_sqlite(make_url(database_url)):
+            log.warning("an in-memory SQLite store cannot be shared with worker processes: hunts run here")
+            workers = 0
+        self._store = store
+        self._url = database_url
+        self._on_done_cb, self._on_lost_cb = on_done, on_lost
+        self._name = name or "hunts"
+        self._lock = threading.RLock()
+        self._slots: list[WorkerProcess | None] = [None] * workers
+        self._restart_delay_s = [RESTART_DELAY_S[0]] * workers
+        self._local: LocalHunts | None = None
+        if not workers:
+            self._local = LocalHunts(store, on_done=self._done, on_hud=self._hud)
+        self._where: dict[str, WorkerProcess | LocalHunts] = {}  # participant → who holds their hunt
+        self._running: dict[str, Any] = {}  # participant → spec of their running hunt
+        self._last_hud: dict[str, dict[str, Any]] = {}
+        self._listeners: dict[str, list[HudListener]] = {}
+        self._closed = False
+        self.restarts = 0  # workers started again after a death (for tests and the log)
+
+    @property
+    def workers(self) -> int:
+        return len(self._slots)
+
+    @property
+    def local_hub(self) -> Any:
+        """The in-process hub when `workers=0` (tests look inside it), else None."""
+        return None if self._local is None else self._local.hub
+
+    # -- workers ------------------------------------------------------------------------------------
+    def _spawn(self, slot: int) -> WorkerProcess:
+        worker = WorkerProcess(
+            slot,
+            self._url,
+            f"{self._name}-worker{slot}",
+            on_hud=self._hud,
+            on_done=self._done,
+            on_death=self._death,
+        )
+        self._slots[slot] = worker
+        return worker
+
+    def warm(self) -> None:
+        """Start every worker now (a server does at start: the first participant then waits for none)."""
+        with self._lock:
+            for slot, worker in enumerate(self._slots):
+                if worker is None and not self._closed:
+                    self._spawn(slot)
+
+    def _live(self) -> list[WorkerProcess]:
+        return [w for w in self._slots if w is not None and w.alive]
+
+    def _choose(self) -> WorkerProcess | LocalHunts:
+        """A holder for a participant without one (module docstring: Routing). Called under the lock."""
+        if self._local is not None:
+            return self._local
+        if self._closed:
+            raise HuntsUnavailable("the server is stopping")
+        load = {id(w): 0 for w in self._live()}
+        for holder in self._where.values():
+            if id(holder) in load:
+                load[id(holder)] += 1
+        live = sorted(self._live(), key=lambda w: (load[id(w)], w.slot))
+        if live and load[id(live[0])] == 0:
+            return live[0]
+        empty = [slot for slot, w in enumerate(self._slots) if w is None]
+        if empty:
+            return self._spawn(empty[0])
+        if live:
+            return live[0]
+        raise HuntsUnavailable("every hunt worker is restarting: try again in a few seconds")
+
+    def _holder(self, participant_id: str, *, assign: bool) -> WorkerProcess | LocalHunts | None:
+        with self._lock:
+            holder = self._where.get(participant_id)
+            if holder is not None and (isinstance(holder, LocalHunts) or holder.alive):
+                return holder
+            if not assign:
+                return None
+            holder = self._choose()
+            self._where[participant_id] = holder
+            return holder
+
+    @staticmethod
+    def _call(holder: WorkerProcess | LocalHunts, method: str, *args: Any) -> Any:
+        if isinstance(holder, LocalHunts):
+            return getattr(holder, method)(*args)
+        return holder.call(method, *args)
+
+    # -- events from the hunts ------------------------------------------------------------------------
+    def _hud(self, participant_id: str, hud: dict[str, Any]) -> None:
+        with self._lock:
+            self._last_hud[participant_id] = hud
+            listeners = list(self._listeners.get(participant_id, ()))
+        for listener in listeners:
+            try:
+                listener(hud)
+            except Exception:
+                log.exception("a HUD listener failed")
+
+    def _done(self, participant_id: str, episode_index: int) -> None:
+        with self._lock:
+            spec = self._running.get(participant_id)
+            if spec is not None and spec.episode_index == episode_index:
+                del self._running[participant_id]
+        try:
+            self._on_done_cb(participant_id, episode_index)
+        except Exception:
+            log.exception("recording the end of a hunt failed")
+
+    def _death(self, worker: WorkerProcess) -> None:
+        with self._lock:
+            lost = [p for p, h in self._where.items() if h is worker]
+            specs = {p: self._running.pop(p) for p in lost if p in self._running}
+            for p in lost:
+                del self._where[p]
+            if self._closed:
+                return
+        code = worker.process.exitcode
+        log.error(
+            "hunt worker %s (pid %s) died (exit code %s): %d running hunts end 'stopped'",
+            worker.name, worker.process.pid, code, len(specs),
+        )  # fmt: skip
+        for participant, spec in specs.items():
+            try:
+                self._on_lost_cb(participant, spec)
+            except Exception:
+                log.exception("ending the hunt of participant %s after its worker died failed", participant)
+            with self._lock:
+                last = dict(self._last_hud.get(participant) or {"type": "hud", "started": True})
+            last.update(ended="stopped", message="The hunt was interrupted by the server.")
+            self._hud(participant, last)
+        threading.Thread(target=self._restart, args=(worker.slot,), daemon=True).start()
+
+    def _restart(self, slot: int) -> None:
+        delay = self._restart_delay_s[slot]
+        time.sleep(delay)
+        with self._lock:
+            if self._closed or (self._slots[slot] is not None and self._slots[slot].alive):
+                return
+            worker = self._spawn(slot)
+            self.restarts += 1
+        if worker.wait_ready():
+            self._restart_delay_s[slot] = RESTART_DELAY_S[0]
+        else:
+            self._restart_delay_s[slot] = min(2 * delay, RESTART_DELAY_S[1])
+
+    # -- what the routes call ---------------------------------------------------------------------------
+    def start(self, spec: Any) -> dict[str, Any]:
+        """Start (or find running) the participant's hunt for `spec`; its first HUD."""
+        participant = spec.participant_id
+        holder = self._holder(participant, assign=True)
+        hud = self._call(holder, "start", spec)
+        with self._lock:
+            self._running[participant] = spec
+            self._last_hud[participant] = hud
+        return hud
+
+    def stop(self, participant_id: str) -> bool:
+        """Interrupt the participant's running hunt (its log ends `stopped`); True if one was running."""
+        holder = self._holder(participant_id, assign=False)
+        if holder is None:
+            return False
+        try:
+            was_running = bool(self._call(holder, "stop", participant_id))
+        except HuntsUnavailable:
+            return False  # its worker died: the death handler ends it
+        with self._lock:
+            self._running.pop(participant_id, None)
+        return was_running
+
+    def running(self, participant_id: str) -> bool:
+        with self._lock:
+            return participant_id in self._running
+
+    def hud(self, participant_id: str) -> dict[str, Any] | None:
+        """The participant's latest HUD while their hunt runs (or just ended), else None."""
+        with self._lock:
+            if participant_id not in self._running and participant_id not in self._listeners:
+                return None
+            return self._last_hud.get(participant_id)
+
+    def subscribe(self, participant_id: str, listener: HudListener) -> Callable[[], None]:
+        """`listener(hud)` for each new HUD of the participant (from another thread); returns the undo."""
+        with self._lock:
+            self._listeners.setdefault(participant_id, []).append(listener)
+
+        def unsubscribe() -> None:
+            with self._lock:
+                listeners = self._listeners.get(participant_id, [])
+                with contextlib.suppress(ValueError):
+                    listeners.remove(listener)
+                if not listeners:
+                    self._listeners.pop(participant_id, None)
+
+        return unsubscribe
+
+    def keys(self, participant_id: str, forward: int, turn: int) -> None:
+        holder = self._holder(participant_id, assign=False)
+        if holder is not None:
+            holder.keys(participant_id, forward, turn)
+
+    def reveal(self, participant_id: str, label: str) -> None:
+        holder = self._holder(participant_id, assign=False)
+        if holder is not None:
+            self._call(holder, "reveal", participant_id, label)
+
+    def classify(self, participant_id: str, label: str, value: str) -> None:
+        holder = self._holder(participant_id, assign=False)
+        if holder is not None:
+            self._call(holder, "classify", participant_id, label, value)
+
+    def t_s(self, participant_id: str) -> float | None:
+        holder = self._holder(participant_id, assign=False)
+        if holder is None or not self.running(participant_id):
+            return None
+        try:
+            return self._call(holder, "t_s", participant_id)
+        except HuntsUnavailable:
+            return None
+
+    def view_target(self, participant_id: str) -> tuple[int, str]:
+        """(viser port, one-time binding nonce) of the process that holds (or will hold) the hunt."""
+        holder = self._holder(participant_id, assign=True)
+        return tuple(self._call(holder, "bind", participant_id))  # type: ignore[return-value]
+
+    def stats(self) -> list[dict[str, Any]]:
+        """Each live process's frame loop durations and CPU (benchmarks)."""
+        if self._local is not None:
+            return [self._local.stats() | {"worker": "local"}]
+        out = []
+        for worker in self._live():
+            with contextlib.suppress(HuntsUnavailable, concurrent.futures.TimeoutError):
+                out.append(worker.call("stats") | {"worker": worker.name})
+        return out
+
+    def worker_pids(self) -> list[int]:
+        return [w.process.pid for w in self._live() if w.process.pid is not None]
+
+    def close(self) -> None:
+        """Stop every hunt (logs end `stopped`, rows committed) and every worker."""
+        with self._lock:
+            self._closed = True
+            workers = [w for w in self._slots if w is not None]
+        if self._local is not None:
+            self._local.close()
+        for worker in workers:
+            worker.close()
