@@ -176,6 +176,12 @@ OBSERVER_VIEW = ClientMessages(
 )
 
 
+def _sendable(code: int) -> int:
+    """A close code this side may send for the one upstream gave: 1005, 1006 and 1015 are only ever
+    reported, never sent (RFC 6455 §7.4.1): a viser server that died (1006) is told as 1011."""
+    return code if 1000 <= code < 5000 and code not in (1005, 1006, 1015) else 1011
+
+
 async def _refuse(websocket: WebSocket, code: int, reason: str) -> None:
     await websocket.accept()
     await websocket.close(code=code, reason=reason)
@@ -256,7 +262,7 @@ async def relay_viser(
             code, reason = next(iter(done)).result()
         if tasks[0] in done:  # viser closed: tell the browser why
             with contextlib.suppress(RuntimeError, WebSocketDisconnect):
-                await websocket.close(code=code if 1000 <= code < 5000 else 1011, reason=reason[:120])
+                await websocket.close(code=_sendable(code), reason=reason[:120])
     finally:
         for task in tasks:
             task.cancel()

@@ -442,7 +442,7 @@ function hunt(view, started) {
     }
     document.getElementById("contact").hidden = !h.contact || !!h.ended;
     hint.hidden = h.started;
-    if (h.ended && !ended) finish();
+    if (h.ended && !ended) finish(h.ended);
   }
   let dropped = false;  // the socket broke (network or server gone): a hunt found gone then was not ended by time
   function connect() {
@@ -467,9 +467,12 @@ function hunt(view, started) {
     iframe.src = "about:blank";
     return true;
   }
-  async function finish() {
+  const ENDED_TITLES = { time_up: "Time is up", all_classified: "Every object is classified",
+    stopped: "The hunt was interrupted", crashed: "The hunt was interrupted" };
+  async function finish(reason) {
     if (!leave()) return;
-    show(el("h1", { textContent: "Time is up" }), el("p", { className: "muted", textContent: "Saving…" }));
+    const title = ENDED_TITLES[reason] || "The hunt is over";
+    show(el("h1", { textContent: title }), el("p", { className: "muted", textContent: "Saving…" }));
     await sleep(600);
     render(await api("/view"));
   }
