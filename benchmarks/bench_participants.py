@@ -36,9 +36,9 @@ from __future__ import annotations
 import argparse
 import asyncio
 import concurrent.futures
+import contextlib
 import dataclasses
 import json
-import logging
 import multiprocessing
 import os
 import statistics
@@ -129,6 +129,7 @@ class ClientRecord:
     frame_t: list[float] = field(default_factory=list)
     camera_frame_t: list[float] = field(default_factory=list)
     hud_t: list[float] = field(default_factory=list)
+    moving: list[tuple[float, bool]] = field(default_factory=list)  # (time, a key held from then on)
     keys_sent: int = 0
     ended: str | None = None
     viser_closed_early: bool = False
@@ -207,6 +208,9 @@ async def _one_participant(spec: ClientSpec, i: int, deadline: float) -> ClientR
                 await app.send(json.dumps({"type": "keys", "forward": forward, "turn": turn}))
             except ConnectionClosed:
                 return
+            moving = (forward, turn) != (0, 0)
+            if not rec.moving or rec.moving[-1][1] != moving:
+                rec.moving.append((time.monotonic(), moving))
             rec.keys_sent += 1
             t_next += period
             await asyncio.sleep(max(t_next - time.monotonic(), 0.0))
@@ -261,21 +265,7 @@ def schedstat_s(tid: int | str = "self") -> tuple[float, float]:
     return cpu, wait
 
 
-class _ErrorCount(logging.Handler):
-    """Counts the hub's logged failures (a frame that raised) during a round."""
-
-    def __init__(self) -> None:
-        super().__init__(logging.ERROR)
-        self.count = 0
-        self.first: str | None = None
-
-    def emit(self, record: logging.LogRecord) -> None:
-        self.count += 1
-        if self.first is None and record.exc_info and record.exc_info[1] is not None:
-            self.first = f"{type(record.exc_info[1]).__name__}: {record.exc_info[1]}"
-
-
-def setup_participants(server: Any, n: int, horizon_s: float) -> tuple[list[Any], list[str], list[str]]:
+def setup_participants(url: str, n: int, horizon_s: float) -> tuple[list[Any], list[str], list[str]]:
     """Upload the study, walk `n` participants to the hunt and start it.
 
     Returns (http clients, cookie headers, viser relay paths)."""
@@ -284,7 +274,7 @@ def setup_participants(server: Any, n: int, horizon_s: float) -> tuple[list[Any]
     from tests.app.web.study_flow import cookie_header, participant_client, walk_to_active
 
     r = httpx.post(
-        server.url + "/api/studies",
+        url + "/api/studies",
         headers={"Authorization": f"Bearer {ADMIN_TOKEN}"},
         data={"study_id": STUDY},
         files={"file": ("bench.json", json.dumps(protocol(horizon_s)).encode())},
@@ -294,7 +284,7 @@ def setup_participants(server: Any, n: int, horizon_s: float) -> tuple[list[Any]
         raise RuntimeError(f"uploading the study failed: {r.status_code} {r.text}")
     clients, cookies, paths = [], [], []
     for i in range(n):
-        client = participant_client(server.url)
+        client = participant_client(url)
         view = walk_to_active(client, STUDY, pid=f"P{i:02d}")
         if view["condition"] != "fog":
             raise RuntimeError(f"unexpected active view {view}")
@@ -306,9 +296,8 @@ def setup_participants(server: Any, n: int, horizon_s: float) -> tuple[list[Any]
     return clients, cookies, paths
 
 
-def check_store(server: Any, horizon_s: float, dt_s: float) -> list[dict[str, Any]]:
+def check_store(store: Any, horizon_s: float, dt_s: float) -> list[dict[str, Any]]:
     """Each participant's stored trials: passive trials, episodes, the episode's steps and end reason."""
-    store = server.app.state.store
     out = []
     for p in sorted(store.list_participants(STUDY), key=lambda p: p.external_pid or ""):
         session = p.progress["session_id"]
@@ -327,127 +316,162 @@ def check_store(server: Any, horizon_s: float, dt_s: float) -> list[dict[str, An
 
 
 def drive_round(
-    n: int, horizon_s: float, seed: int, warmup_s: float = 3.0, profile: bool = False
+    n: int,
+    horizon_s: float,
+    seed: int,
+    *,
+    workers: int,
+    nginx: bool = False,
+    warmup_s: float = 3.0,
+    profile: bool = False,
 ) -> dict[str, Any]:
-    """One round: a fresh server, `n` participants driving their hunts to the end (module docstring).
-    `profile`: yappi (CPU clock, every thread) over the steady window; its summary is in "profile"."""
+    """One round: a fresh server with `workers` hunt worker processes (0: the hunts in the app's process),
+    `n` participants driving their hunts to the end (module docstring); `nginx`: the participants reach
+    the app through Debian's nginx (tools/nginx.py). `profile`: yappi (CPU clock, every thread of the
+    process that runs the frame loop: `workers=0` only) over the steady window, summary in "profile"."""
     from app.web.settings import Settings
     from tests.app.web.server import LiveServer
 
-    with tempfile.TemporaryDirectory() as tmp:
-        server = LiveServer(Settings(data_dir=Path(tmp), admin_token=ADMIN_TOKEN)).start()
-        try:
-            time.sleep(warmup_s)  # the warm-up a running server has had
-            clients, cookies, paths = setup_participants(server, n, horizon_s)
-            hub = server.app.state.hub
-            store = server.app.state.store
-            hunts = [hub.hunt(p.id) for p in sorted(store.list_participants(STUDY), key=lambda p: p.id)]
-            spec = ClientSpec(server.ws_url, server.url, STUDY, tuple(cookies), tuple(paths), horizon_s, seed)
-            frame_tid = next(t.native_id for t in threading.enumerate() if t.name == "participants")
-            errors = _ErrorCount()
-            logging.getLogger("treasurehunt.participants").addHandler(errors)
-            ctx = multiprocessing.get_context("spawn")
-            with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
-                future = pool.submit(run_clients, spec)
-                started_at: dict[int, float] = {}
-                ended_at: dict[int, float] = {}
-                limit = time.monotonic() + 2 * horizon_s + 60  # a late loop stretches a hunt
-                while len(started_at) < n and time.monotonic() < limit and not future.done():
-                    for i, h in enumerate(hunts):
-                        if i not in started_at and h.next_step_at is not None:
-                            started_at[i] = time.monotonic()
-                    time.sleep(0.01)
-                if len(started_at) < n:
-                    raise RuntimeError(f"only {len(started_at)} of {n} hunts started")
-                w0 = max(started_at.values()) + 2.0
-                w1 = min(started_at.values()) + horizon_s - 1.0
-                if w1 - w0 < 1.0:
-                    raise ValueError(f"--seconds {horizon_s} leaves no steady window for {n} participants")
-                time.sleep(max(w0 - time.monotonic(), 0))
-                n0, cpu0, t0, load0 = (
-                    len(hub.frame_times_s),
-                    time.process_time(),
-                    time.monotonic(),
-                    os.getloadavg(),
-                )
-                sched0 = (schedstat_s(frame_tid), schedstat_s())
-                if profile:
-                    import yappi
+    if profile and workers:
+        raise ValueError("--profile needs --workers 0 (yappi profiles the process it runs in)")
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
+        settings = Settings(data_dir=Path(tmp), admin_token=ADMIN_TOKEN, hunt_workers=workers)
+        server = LiveServer(settings).start()
+        stack.callback(server.stop)
+        url, ws_url = server.url, server.ws_url
+        if nginx:
+            from tools.nginx import running_nginx
 
-                    yappi.set_clock_type("cpu")
-                    yappi.start(builtins=True)
-                time.sleep(max(w1 - time.monotonic(), 0))
-                if profile:
-                    yappi.stop()
-                    profiled = profile_summary(yappi, len(hub.frame_times_s) - n0)
-                    yappi.clear_stats()
-                n1, cpu1, t1, load1 = (
-                    len(hub.frame_times_s),
-                    time.process_time(),
-                    time.monotonic(),
-                    os.getloadavg(),
-                )
-                sched1 = (schedstat_s(frame_tid), schedstat_s())
-                frames = list(hub.frame_times_s)[n0:n1]
-                while len(ended_at) < n and time.monotonic() < limit:
-                    for i, h in enumerate(hunts):
-                        if i not in ended_at and h.done:
-                            ended_at[i] = time.monotonic()
-                    time.sleep(0.01)
-                clients_out = future.result(timeout=max(limit - time.monotonic(), 1))
-            logging.getLogger("treasurehunt.participants").removeHandler(errors)
-            time.sleep(0.5)  # the runner records the end of the last hunts
-            stored = check_store(server, horizon_s, hunts[0].dt_s)
-            for c in clients:
-                c.close()
-        finally:
-            server.stop()
+            url = stack.enter_context(running_nginx({"a": server.port}))
+            ws_url = "ws" + url[len("http") :]
+        hunts = server.app.state.hunts
+        hunts.warm()  # as `treasurehunt serve` does at start
+        time.sleep(warmup_s)  # the warm-up a running server has had
+        clients, cookies, paths = setup_participants(url, n, horizon_s)
+        store = server.app.state.store
+        ids = [p.id for p in sorted(store.list_participants(STUDY), key=lambda p: p.external_pid or "")]
+        spec = ClientSpec(ws_url, url, STUDY, tuple(cookies), tuple(paths), horizon_s, seed)
+        local = hunts.local_hub
+        frame_tid = (
+            next(t.native_id for t in threading.enumerate() if t.name == "participants") if local else None
+        )
+        ctx = multiprocessing.get_context("spawn")
+        with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
+            future = pool.submit(run_clients, spec)
+            started_at: dict[int, float] = {}
+            ended_at: dict[int, float] = {}
+            limit = time.monotonic() + 2 * horizon_s + 60  # a late loop stretches a hunt
+            while len(started_at) < n and time.monotonic() < limit and not future.done():
+                for i, pid in enumerate(ids):
+                    if i not in started_at and (hunts.hud(pid) or {}).get("started"):
+                        started_at[i] = time.monotonic()
+                time.sleep(0.01)
+            if len(started_at) < n:
+                raise RuntimeError(f"only {len(started_at)} of {n} hunts started")
+            w0 = max(started_at.values()) + 2.0
+            w1 = min(started_at.values()) + horizon_s - 1.0
+            if w1 - w0 < 1.0:
+                raise ValueError(f"--seconds {horizon_s} leaves no steady window for {n} participants")
+            time.sleep(max(w0 - time.monotonic(), 0))
+            before = {s["worker"]: s for s in hunts.stats()}
+            cpu0, t0, load0 = time.process_time(), time.monotonic(), os.getloadavg()
+            sched0 = schedstat_s(frame_tid) if local else (float("nan"), float("nan"))
+            if profile:
+                import yappi
+
+                yappi.set_clock_type("cpu")
+                yappi.start(builtins=True)
+            time.sleep(max(w1 - time.monotonic(), 0))
+            if profile:
+                yappi.stop()
+            after = {s["worker"]: s for s in hunts.stats()}
+            cpu1, t1, load1 = time.process_time(), time.monotonic(), os.getloadavg()
+            sched1 = schedstat_s(frame_tid) if local else (float("nan"), float("nan"))
+            per_worker = {}
+            for name, b in before.items():
+                a = after.get(name)
+                if a is None or a["pid"] != b["pid"]:
+                    raise RuntimeError(f"hunt worker {name} changed during the window")
+                per_worker[name] = {
+                    "pid": a["pid"],
+                    "hunts": a["hunts"],
+                    "frames_s": a["frame_times_s"][len(b["frame_times_s"]) :],
+                    "frames_cpu_s": a["frame_cpu_s"][len(b["frame_cpu_s"]) :],
+                    "cpu_s": a["cpu_s"] - b["cpu_s"],
+                    "frame_errors": a["frame_errors"] - b["frame_errors"],
+                }
+            if profile:
+                frames = sum(len(w["frames_s"]) for w in per_worker.values())
+                profiled = profile_summary(yappi, frames)
+                yappi.clear_stats()
+            while len(ended_at) < n and time.monotonic() < limit:
+                for i, pid in enumerate(ids):
+                    if i not in ended_at and i in started_at and not hunts.running(pid):
+                        ended_at[i] = time.monotonic()
+                time.sleep(0.01)
+            clients_out = future.result(timeout=max(limit - time.monotonic(), 1))
+        time.sleep(0.5)  # the runner records the end of the last hunts
+        stored = check_store(store, horizon_s, 0.1)
+        for c in clients:
+            c.close()
+    app_cpu_s = cpu1 - cpu0  # this process: uvicorn, the relay, the app's sockets (and the hunts if 0)
     out = summarise_round(
-        n, horizon_s, frames, (t0, t1), cpu1 - cpu0, (load0, load1), started_at, ended_at, clients_out, stored
+        n,
+        horizon_s,
+        per_worker,
+        (t0, t1),
+        app_cpu_s,
+        (load0, load1),
+        started_at,
+        ended_at,
+        clients_out,
+        stored,
     )
+    out["workers"] = workers
+    out["nginx"] = nginx
     wall = t1 - t0
-    (f_cpu0, f_wait0), (_, p_wait0) = sched0
-    (f_cpu1, f_wait1), (_, p_wait1) = sched1
-    # runnable but not running: the machine's other load, not this process's own work
-    out["frame_thread_cpu_percent"] = 100 * (f_cpu1 - f_cpu0) / wall
-    out["frame_thread_runqueue_wait_percent"] = 100 * (f_wait1 - f_wait0) / wall
-    out["process_runqueue_wait_percent_summed_over_threads"] = 100 * (p_wait1 - p_wait0) / wall
-    out["frame_errors"] = errors.count
+    if local:
+        out["frame_thread_cpu_percent"] = 100 * (sched1[0] - sched0[0]) / wall
+        out["frame_thread_runqueue_wait_percent"] = 100 * (sched1[1] - sched0[1]) / wall
     if profile:
         out["profile"] = profiled
-    out["first_frame_error"] = errors.first
     return out
 
 
-# What a frame's time is spent on: (category, the functions whose inclusive CPU time it is). Inclusive
-# times nest (a step draws its view), so each row says what it includes.
+# What a frame's time is spent on: (part, the functions whose inclusive CPU time it is, by the end of
+# yappi's full name). Inclusive times nest (a step draws its view), so each row says what it includes.
 PROFILE_PARTS = (
-    ("frame loop: steps (episode, log row, view content, scene draw)", ("Hunt.step",)),
-    ("  of which the episode's step (physics, sensors, model)", ("Episode.step",)),
-    ("  of which the view's content (walls, targets)", ("ViewBuilder.content",)),
-    ("  of which drawing changed scene nodes", ("FirstPersonScene.draw",)),
-    ("frame loop: cameras queued (3 messages per view)", ("FirstPersonScene.set_camera",)),
-    ("frame loop: HUD diff and hand-over", ("Hunt.publish",)),
-    ("viser: serialising windows (msgpack)", ("_message_sender", "_broadcast_windows", "encode")),
-    ("viser: zstd", ("ZstdCompressor.compress",)),
-    ("relay: frames both ways", ("relay_viser", "down", "up")),
+    ("frame loop: steps (episode, log row, view content, scene draw)", ("participants.py:* Hunt.step",)),
+    ("  of which the episode's step (physics, sensors, model)", ("episode.py:* Episode.step",)),
+    ("  of which the view's content (walls, targets)", ("first_person.py:* ViewBuilder.content",)),
+    ("  of which drawing changed scene nodes", ("first_person.py:* FirstPersonScene.draw",)),
+    ("frame loop: cameras queued", ("first_person.py:* FirstPersonScene.set_camera",)),
+    ("frame loop: HUD diff and hand-over", ("participants.py:* Hunt.publish",)),
+    ("viser: windows serialised, compressed, sent", ("_infra.py:* _message_producer",)),
+    ("  of which serialising (msgpack preparation)", ("_messages.py:* _prepare_for_serialization",)),
+    ("  of which zstd", ("compress' of 'zstd.ZstdCompressor' objects>",)),
+    ("relay: viser frames both ways", ("relay.py:* down", "relay.py:* up")),
+    ("app sockets: HUD out, keys in", ("study.py:* push", "study.py:* receive")),
 )
+
+
+def _matches(full_name: str, pattern: str) -> bool:
+    if "*" not in pattern:
+        return full_name.endswith(pattern)
+    head, tail = pattern.split("*", 1)
+    base = full_name.rsplit("/", 1)[-1]
+    return base.startswith(head) and base.endswith(tail) and base[len(head) :].split(" ", 1)[0].isdigit()
 
 
 def profile_summary(yappi: Any, frames: int) -> dict[str, Any]:
     """Per thread CPU seconds, and per part (PROFILE_PARTS) CPU seconds and ms per frame-loop frame."""
-    threads = {}
+    threads: dict[str, float] = {}
     for t in yappi.get_thread_stats():
-        threads[t.name] = threads.get(t.name, 0.0) + t.ttot
-    stats = yappi.get_func_stats()
-    by_name: dict[str, float] = {}
-    for f in stats:
-        key = f.name.split(".")[-1] if "." in f.name and not f.name[0].isupper() else f.name
-        for name in {f.name, key, f.name.rsplit(" ", 1)[-1]}:
-            by_name[name] = by_name.get(name, 0.0) + f.ttot
+        threads[f"{t.name} {t.id}"] = t.ttot
+    stats = list(yappi.get_func_stats())
     parts = []
-    for label, names in PROFILE_PARTS:
-        cpu_s = sum(by_name.get(n, 0.0) for n in names)
+    for label, patterns in PROFILE_PARTS:
+        cpu_s = sum(f.ttot for f in stats if any(_matches(f.full_name, p) for p in patterns))
         parts.append({"part": label, "cpu_s": cpu_s, "ms_per_frame": 1e3 * cpu_s / max(frames, 1)})
     top = sorted(stats, key=lambda f: f.tsub, reverse=True)[:25]
     return {
@@ -458,18 +482,34 @@ def profile_summary(yappi: Any, frames: int) -> dict[str, Any]:
     }
 
 
+def moving_spans(moving: list[tuple[float, bool]], end_t: float) -> list[tuple[float, float]]:
+    """The (start, end) spans in which a participant held a key, from their (time, moving) changes."""
+    spans, since = [], None
+    for t, m in moving:
+        if m and since is None:
+            since = t
+        elif not m and since is not None:
+            spans.append((since, t))
+            since = None
+    if since is not None:
+        spans.append((since, end_t))
+    return spans
+
+
 def summarise_round(
     n: int,
     horizon_s: float,
-    frames_s: list[float],
+    per_worker: dict[str, dict[str, Any]],
     window: tuple[float, float],
-    cpu_s: float,
+    app_cpu_s: float,
     loads: tuple[Any, Any],
     started_at: dict[int, float],
     ended_at: dict[int, float],
     clients_out: dict[str, Any],
     stored: list[dict[str, Any]],
 ) -> dict[str, Any]:
+    """A view is sent a frame only when its camera or scene changed, so frames are counted, and gaps
+    measured, in the spans in which the participant held a key (there the camera moves every frame)."""
     t0, t1 = window
     wall = t1 - t0
     records = [ClientRecord(**r) for r in clients_out["records"]]
@@ -477,11 +517,26 @@ def summarise_round(
     def rate(ts: list[float]) -> float:
         return sum(t0 <= t < t1 for t in ts) / wall
 
-    def max_gap(ts: list[float]) -> float:
-        inside = [t for t in ts if t0 <= t < t1]
-        return float(np.diff(inside).max()) if len(inside) > 1 else float("inf")
+    def in_spans(rec: ClientRecord) -> list[tuple[float, float]]:
+        spans = moving_spans(rec.moving, t1)
+        # from 0.1 s after the key (the keys message's way there) to the span's end, inside the window
+        return [(max(a + 0.1, t0), min(b, t1)) for a, b in spans if min(b, t1) - max(a + 0.1, t0) > 0.3]
 
-    gaps = [max_gap(r.frame_t) for r in records]
+    def moving_rate_and_gap(rec: ClientRecord) -> tuple[float, float, float]:
+        ts = np.asarray(rec.camera_frame_t)
+        frames, held_s, gap = 0, 0.0, 0.0
+        for a, b in in_spans(rec):
+            inside = ts[(ts >= a) & (ts < b)]
+            frames += len(inside)
+            held_s += b - a
+            edges = np.concatenate([[a], inside, [b]])
+            gap = max(gap, float(np.diff(edges).max()))
+        return (frames / held_s if held_s else float("nan")), gap, held_s / wall
+
+    moving = [moving_rate_and_gap(r) for r in records]
+    gaps = [g for _, g, _ in moving]
+    all_frames = [f for w in per_worker.values() for f in w["frames_s"]]
+    expected_steps = stored[0]["expected_steps"] if stored else None
     all_stored = (
         all(
             s["passive_trials"] == 1
@@ -496,20 +551,35 @@ def summarise_round(
         "participants": n,
         "horizon_s": horizon_s,
         "window_s": wall,
-        "frame": {"count": len(frames_s), "rate_hz": len(frames_s) / wall, **percentiles_ms(frames_s)},
-        "server_cpu_percent_of_a_core": 100 * cpu_s / wall,
+        "frame": {"count": len(all_frames), **percentiles_ms(all_frames)},
+        "per_worker": {
+            name: {
+                "pid": w["pid"],
+                "hunts": w["hunts"],
+                "rate_hz": len(w["frames_s"]) / wall,
+                "cpu_percent_of_a_core": 100 * w["cpu_s"] / wall,
+                "frame_errors": w["frame_errors"],
+                **percentiles_ms(w["frames_s"]),
+                "cpu": percentiles_ms(w["frames_cpu_s"]),
+            }
+            for name, w in per_worker.items()
+        },
+        "app_cpu_percent_of_a_core": 100 * app_cpu_s / wall,
         "loadavg_1min": [loads[0][0], loads[1][0]],
         "hunt_wall_s": [ended_at[i] - started_at[i] for i in sorted(ended_at) if i in started_at],
         "client_cpu_percent_of_a_core": clients_out["cpu_percent_of_a_core"],
         "frames_per_s": [rate(r.frame_t) for r in records],
         "camera_frames_per_s": [rate(r.camera_frame_t) for r in records],
+        "camera_frames_per_s_moving": [m for m, _, _ in moving],
+        "share_of_window_moving": [s for _, _, s in moving],
         "hud_per_s": [rate(r.hud_t) for r in records],
-        "max_frame_gap_ms": [1e3 * g for g in gaps],
+        "max_frame_gap_moving_ms": [1e3 * g for g in gaps],
         "dropped": sum(g > DROP_GAP_S for g in gaps),
         "keys_sent": [r.keys_sent for r in records],
         "ended": [r.ended for r in records],
         "closed_early": sum(r.viser_closed_early or r.app_closed_early for r in records),
         "errors": [e for r in records for e in r.errors][:20],
+        "expected_steps": expected_steps,
         "stored": stored,
         "all_stored": all_stored,
     }
@@ -697,53 +767,77 @@ def report(result: dict[str, Any]) -> str:
     lines = [
         f"command: {result['command']}",
         f"load average at start (1, 5, 15 min): {result['loadavg_start']}",
+        f"cores: {os.cpu_count()}",
     ]
     lines.append(
-        "drive: N participants, each a viser relay socket + the app socket, keys at 20 Hz; the server's "
-        "30 Hz frame loop over the steady window"
+        "drive: N participants, each a viser relay socket + the app socket, keys at 20 Hz; the 30 Hz frame "
+        "loops (one per hunt worker) over the steady window; moving: while the participant holds a key"
     )
     head = (
-        f"{'N':>3} {'window s':>8} {'frame p50':>9} {'p95':>6} {'p99':>6} {'max':>6} {'loop Hz':>7} "
-        f"{'srv CPU%':>8} {'cli CPU%':>8} {'load':>5} {'dropped':>7} {'closed':>6} {'stored':>6}"
+        f"{'N':>3} {'W':>2} {'nginx':>5} {'frame p50':>9} {'p95':>6} {'p99':>6} {'max':>6} {'loop Hz':>7} "
+        f"{'fps mov':>7} {'gap ms':>6} {'app CPU%':>8} {'wrk CPU%':>9} {'cli CPU%':>8} {'load':>5} "
+        f"{'dropped':>7} {'closed':>6} {'stored':>6}"
     )
     lines.append(head)
     for r in result["drive"]:
         f = r["frame"]
+        workers = r["per_worker"].values()
+        loop_hz = min((w["rate_hz"] for w in workers), default=float("nan"))
+        wcpu = "/".join(f"{w['cpu_percent_of_a_core']:.0f}" for w in workers) or "-"
+        fps = [x for x in r["camera_frames_per_s_moving"] if x == x]
+        fps_median = statistics.median(fps) if fps else float("nan")
+        nginx = "yes" if r["nginx"] else "no"
         lines.append(
-            f"{r['participants']:>3} {r['window_s']:>8.1f} {f['p50_ms']:>9.2f} {f['p95_ms']:>6.2f} "
-            f"{f['p99_ms']:>6.2f} {f['max_ms']:>6.1f} {f['rate_hz']:>7.1f} "
-            f"{r['server_cpu_percent_of_a_core']:>8.0f} {r['client_cpu_percent_of_a_core']:>8.0f} "
+            f"{r['participants']:>3} {r['workers']:>2} {nginx:>5} {f['p50_ms']:>9.2f} "
+            f"{f['p95_ms']:>6.2f} {f['p99_ms']:>6.2f} {f['max_ms']:>6.1f} {loop_hz:>7.1f} "
+            f"{fps_median:>7.1f} {max(r['max_frame_gap_moving_ms']):>6.0f} "
+            f"{r['app_cpu_percent_of_a_core']:>8.0f} {wcpu:>9} {r['client_cpu_percent_of_a_core']:>8.0f} "
             f"{r['loadavg_1min'][1]:>5.1f} {r['dropped']:>4}/{r['participants']:<2} "
             f"{r['closed_early']:>6} {'all' if r['all_stored'] else 'NO':>6}"
         )
     for r in result["drive"]:
         steps = sorted({k for x in r["stored"] for k in x["steps"]})
-        expected = r["stored"][0]["expected_steps"] if r["stored"] else "?"
+        where = f"N={r['participants']} W={r['workers']}{' nginx' if r['nginx'] else ''}"
         lines.append(
-            f"  N={r['participants']}: per participant frames/s {_fmt(r['frames_per_s'])}, with a camera "
-            f"message {_fmt(r['camera_frames_per_s'])}, HUD/s {_fmt(r['hud_per_s'])}, longest frame gap ms "
-            f"{_fmt(r['max_frame_gap_ms'], '.0f')}; hunt wall time s {_fmt(r['hunt_wall_s'], '.2f')} "
-            f"(horizon {r['horizon_s']:g}); steps stored {steps} of {expected}; "
-            f"ends {sorted(set(map(str, r['ended'])))}"
+            f"  {where}: camera frames/s while moving {_fmt(r['camera_frames_per_s_moving'])} (share of the "
+            f"window moving {_fmt(r['share_of_window_moving'], '.2f')}), all frames/s "
+            f"{_fmt(r['frames_per_s'])}, HUD/s {_fmt(r['hud_per_s'])}, longest gap while moving ms "
+            f"{_fmt(r['max_frame_gap_moving_ms'], '.0f')}; "
+            f"hunt wall time s {_fmt(r['hunt_wall_s'], '.2f')} (horizon {r['horizon_s']:g}); steps stored "
+            f"{steps} of {r['expected_steps']}; ends {sorted(set(map(str, r['ended'])))}"
             + (f"; client errors {sorted(set(r['errors']))}" if r["errors"] else "")
         )
-        lines.append(
-            f"        frame thread CPU {r['frame_thread_cpu_percent']:.0f} % of a core, runnable but waiting "
-            f"for a CPU {r['frame_thread_runqueue_wait_percent']:.0f} % of the time (all threads summed "
-            f"{r['process_runqueue_wait_percent_summed_over_threads']:.0f} %); frames that raised "
-            f"{r['frame_errors']}" + (f" (first: {r['first_frame_error']})" if r["first_frame_error"] else "")
-        )
+        for name, w in r["per_worker"].items():
+            lines.append(
+                f"        {name} (pid {w['pid']}, {w['hunts']} hunts): frame p50 {w['p50_ms']:.2f} p99 "
+                f"{w['p99_ms']:.2f} max {w['max_ms']:.1f} ms (its CPU time p50 {w['cpu']['p50_ms']:.2f} p99 "
+                f"{w['cpu']['p99_ms']:.2f} ms), {w['rate_hz']:.1f} Hz, CPU "
+                f"{w['cpu_percent_of_a_core']:.0f} % of a core, frames that raised {w['frame_errors']}"
+            )
+        if "frame_thread_cpu_percent" in r:
+            lines.append(
+                f"        frame thread CPU {r['frame_thread_cpu_percent']:.0f} % of a core, runnable but "
+                f"waiting for a CPU {r['frame_thread_runqueue_wait_percent']:.0f} % of the time"
+            )
     for r in result["drive"]:
         if "profile" in r:
             p = r["profile"]
-            lines.append(f"profile, N={r['participants']} (yappi, CPU clock, {p['frames']} frames of the loop):")
+            lines.append(
+                f"profile, N={r['participants']} (yappi, CPU clock, {p['frames']} frames of the loop):"
+            )
             for name, cpu_s in sorted(p["threads_cpu_s"].items(), key=lambda kv: -kv[1]):
                 lines.append(f"  thread {name:<28} {cpu_s:7.2f} s CPU")
             for part in p["parts"]:
-                lines.append(f"  {part['part']:<66} {part['cpu_s']:7.2f} s  {part['ms_per_frame']:6.2f} ms/frame")
-            lines.append("  top self CPU: " + "; ".join(
-                f"{t['function'].rsplit('/', 1)[-1]} {t['self_cpu_s']:.2f} s" for t in p["top_self_cpu"][:12]
-            ))
+                lines.append(
+                    f"  {part['part']:<66} {part['cpu_s']:7.2f} s  {part['ms_per_frame']:6.2f} ms/frame"
+                )
+            lines.append(
+                "  top self CPU: "
+                + "; ".join(
+                    f"{t['function'].rsplit('/', 1)[-1]} {t['self_cpu_s']:.2f} s"
+                    for t in p["top_self_cpu"][:12]
+                )
+            )
     if result["keys"]:
         lines.append(
             "keys: Chromium, demo study, ArrowLeft key-down (the page's event stamp) to the arrival in "
@@ -766,7 +860,16 @@ def report(result: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--participants", default="1,5,10,20", help="comma-separated counts, one round each")
+    ap.add_argument("--participants", default="1,20,40", help="comma-separated counts, one round each")
+    ap.add_argument(
+        "--workers",
+        default="2",
+        help="comma-separated hunt worker counts (0: in the app's process); "
+        "every count of --participants runs with each",
+    )
+    ap.add_argument(
+        "--nginx", type=int, default=None, help="one more round: this many participants through nginx"
+    )
     ap.add_argument("--seconds", type=float, default=60.0, help="the hunt's horizon in each round")
     ap.add_argument("--presses", type=int, default=40, help="key presses per view mode; 0 skips the browser")
     ap.add_argument("--seed", type=int, default=1, help="seed of the key random walks")
@@ -778,12 +881,14 @@ def main(argv: list[str] | None = None) -> int:
         args.participants, args.seconds, args.presses = "2", 6.0, 4
     try:
         counts = [int(x) for x in args.participants.split(",")]
+        worker_counts = [int(x) for x in args.workers.split(",")]
     except ValueError:
         raise SystemExit(
-            f"--participants must be comma-separated integers, got {args.participants!r}"
+            f"--participants and --workers must be comma-separated integers, got {args.participants!r}, "
+            f"{args.workers!r}"
         ) from None
-    if any(c < 1 for c in counts):
-        raise SystemExit(f"--participants must be positive, got {args.participants!r}")
+    if any(c < 1 for c in counts) or any(w < 0 for w in worker_counts):
+        raise SystemExit("--participants must be positive and --workers not negative")
 
     command = "python benchmarks/bench_participants.py " + " ".join(sys.argv[1:] if argv is None else argv)
     result: dict[str, Any] = {
@@ -792,8 +897,13 @@ def main(argv: list[str] | None = None) -> int:
         "drive": [],
         "keys": [],
     }
-    for n in counts:
-        result["drive"].append(drive_round(n, args.seconds, args.seed, profile=args.profile))
+    for w in worker_counts:
+        for n in counts:
+            result["drive"].append(drive_round(n, args.seconds, args.seed, workers=w, profile=args.profile))
+    if args.nginx:
+        result["drive"].append(
+            drive_round(args.nginx, args.seconds, args.seed, workers=worker_counts[-1], nginx=True)
+        )
     if args.presses:
         result["keys"] = browser_round(args.presses)
     result["loadavg_end"] = os.getloadavg()

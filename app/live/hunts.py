@@ -53,7 +53,10 @@ log = logging.getLogger("treasurehunt.hunts")
 HudListener = Callable[[dict[str, Any]], None]
 READY_TIMEOUT_S = 120.0  # a worker imports numpy, viser, the simulator: ~2 s alone, far more on a busy box
 CALL_TIMEOUT_S = 30.0
-RESTART_DELAY_S = (1.0, 30.0)  # first delay, cap (doubling while restarts fail)
+RESTART_DELAY_S = (1.0, 30.0)
+GIL_SWITCH_INTERVAL_S = (
+    0.001  # a worker's (Python's default: 0.005)  # first delay, cap (doubling while restarts fail)
+)
 
 
 class HuntsUnavailable(RuntimeError):
@@ -122,10 +125,12 @@ class LocalHunts:
         return {
             "pid": os.getpid(),
             "frame_times_s": list(self.hub.frame_times_s),
+            "frame_cpu_s": list(self.hub.frame_cpu_s),
             "frame_hz": FRAME_HZ,
             "cpu_s": time.process_time(),
             "frame_thread_native_id": getattr(thread, "native_id", None),
             "hunts": self.hub.n_hunts,
+            "frame_errors": self.hub.frame_errors,
         }
 
     def close(self, reason: str = "stopped") -> None:

@@ -271,6 +271,9 @@ class ParticipantHub:
         self._owner: dict[int, str] = {}  # viser client id → participant id
         self._hunts: dict[str, Hunt] = {}
         self.frame_times_s: collections.deque[float] = collections.deque(maxlen=20_000)
+        # the same frames' CPU time on the frame thread: wall minus CPU is waiting (the GIL, the OS)
+        self.frame_cpu_s: collections.deque[float] = collections.deque(maxlen=20_000)
+        self.frame_errors = 0  # frames, steps and views that raised (each is logged)
         self.server = _quiet_server()
         self.server._websock_server.on_client_connect(self._on_connection)
         self.server.on_client_connect(self._on_client)
@@ -389,11 +392,14 @@ class ParticipantHub:
                 dirty, self._dirty = self._dirty, set()
             try:
                 if started >= next_frame:
+                    cpu = time.thread_time()
                     self._frame(started)
                     self.frame_times_s.append(time.monotonic() - started)
+                    self.frame_cpu_s.append(time.thread_time() - cpu)
                 else:
                     self._cameras(dirty, started)
             except Exception:
+                self.frame_errors += 1
                 log.exception("participants' frame failed")
             now = time.monotonic()
             if now >= next_frame:
@@ -435,6 +441,7 @@ class ParticipantHub:
                         try:
                             hunt.step()
                         except Exception:
+                            self.frame_errors += 1
                             log.exception("a participant's step failed (their hunt goes on)")
                     if now - hunt.next_step_at > hunt.dt_s:  # more than a step behind: real time wins
                         hunt.next_step_at = now + hunt.dt_s
@@ -445,6 +452,7 @@ class ParticipantHub:
                             view.set_camera(pose)
                             view.flush()
                         except Exception:
+                            self.frame_errors += 1
                             log.exception("a participant's frame failed")
                 ended = hunt.done
                 if not ended:
