@@ -565,6 +565,14 @@ class Hunts:
                 out.append(worker.call("stats") | {"worker": worker.name})
         return out
 
+    def worker_of(self, participant_id: str) -> tuple[str, int | None] | None:
+        """(name, process id) of the worker holding the participant (None: none, or `workers=0`)."""
+        with self._lock:
+            holder = self._where.get(participant_id)
+        if not isinstance(holder, WorkerProcess) or not holder.alive:
+            return None
+        return holder.name, holder.process.pid
+
     def worker_pids(self) -> list[int]:
         return [w.process.pid for w in self._live() if w.process.pid is not None]
 

@@ -117,7 +117,8 @@ def test_a_killed_worker_ends_its_hunts_stopped_restarts_and_its_participants_go
             time.sleep(1.5)
             stats = {s["pid"]: s for s in hunts.stats()}
             assert set(stats) == set(hunts.worker_pids()) and all(s["hunts"] == 1 for s in stats.values())
-            victim = next(pid for pid, s in stats.items() if s["worker"] == _worker_of(hunts, ids["W1"]))
+            name, victim = hunts.worker_of(ids["W1"])
+            assert stats[victim]["worker"] == name
             os.kill(victim, signal.SIGKILL)
 
             # W1 is told at once; its episode ends `stopped` after its committed steps; on_interrupt:
@@ -172,7 +173,3 @@ def test_a_killed_worker_ends_its_hunts_stopped_restarts_and_its_participants_go
     finally:
         for c in clients.values():
             c.close()
-
-
-def _worker_of(hunts, participant_id: str) -> str:
-    return hunts._where[participant_id].name
