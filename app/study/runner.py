@@ -77,10 +77,10 @@ from app.study.protocol import (
 from sim.passive_log import PassiveTrialRecord
 
 NOTICES = {
-    "hunt_repeated": "Your last hunt was interrupted (the page reloaded, the connection broke or the server restarted). "
-    "It starts again from the beginning, in a new room; what you did before is kept.",
-    "hunt_skipped": "Your last hunt was interrupted (the page reloaded, the connection broke or the server restarted). "
-    "What you did is kept, and the study goes on with the next part.",
+    "hunt_repeated": "Your last hunt was interrupted (the page reloaded, the connection broke or the "
+    "server restarted). It starts again from the beginning, in a new room; what you did before is kept.",
+    "hunt_skipped": "Your last hunt was interrupted (the page reloaded, the connection broke or the "
+    "server restarted). What you did is kept, and the study goes on with the next part.",
 }
 CRASH_END_REASON = "crashed"  # the end reason of an episode the server's crash cut (recover_after_crash)
 CONDITION_LABELS = {
