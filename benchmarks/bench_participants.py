@@ -327,13 +327,12 @@ def drive_round(
 ) -> dict[str, Any]:
     """One round: a fresh server with `workers` hunt worker processes (0: the hunts in the app's process),
     `n` participants driving their hunts to the end (module docstring); `nginx`: the participants reach
-    the app through Debian's nginx (tools/nginx.py). `profile`: yappi (CPU clock, every thread of the
-    process that runs the frame loop: `workers=0` only) over the steady window, summary in "profile"."""
+    the app through Debian's nginx (tools/nginx.py). `profile`: every frame loop under cProfile for the
+    second half of the steady window (`Hunts.profile_frames`), summary in "profile"; the first half is
+    measured unprofiled, as always."""
     from app.web.settings import Settings
     from tests.app.web.server import LiveServer
 
-    if profile and workers:
-        raise ValueError("--profile needs --workers 0 (yappi profiles the process it runs in)")
     with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
         settings = Settings(data_dir=Path(tmp), admin_token=ADMIN_TOKEN, hunt_workers=workers)
         server = LiveServer(settings).start()
@@ -376,14 +375,9 @@ def drive_round(
             before = {s["worker"]: s for s in hunts.stats()}
             cpu0, t0, load0 = time.process_time(), time.monotonic(), os.getloadavg()
             sched0 = schedstat_s(frame_tid) if local else (float("nan"), float("nan"))
-            if profile:
-                import yappi
-
-                yappi.set_clock_type("cpu")
-                yappi.start(builtins=True)
+            if profile:  # the unprofiled half is the measurement; the profile runs in the other half
+                w1 = t0 + (w1 - t0) / 2
             time.sleep(max(w1 - time.monotonic(), 0))
-            if profile:
-                yappi.stop()
             after = {s["worker"]: s for s in hunts.stats()}
             cpu1, t1, load1 = time.process_time(), time.monotonic(), os.getloadavg()
             sched1 = schedstat_s(frame_tid) if local else (float("nan"), float("nan"))
@@ -399,11 +393,13 @@ def drive_round(
                     "frames_cpu_s": a["frame_cpu_s"][len(b["frame_cpu_s"]) :],
                     "cpu_s": a["cpu_s"] - b["cpu_s"],
                     "frame_errors": a["frame_errors"] - b["frame_errors"],
+                    "thread_cpu_s": {
+                        k: v - b["thread_cpu_s"].get(k, 0.0) for k, v in a["thread_cpu_s"].items()
+                    },
                 }
             if profile:
-                frames = sum(len(w["frames_s"]) for w in per_worker.values())
-                profiled = profile_summary(yappi, frames)
-                yappi.clear_stats()
+                seconds = min(started_at.values()) + horizon_s - 1.0 - time.monotonic()
+                profiled = profile_summary(hunts.profile_frames(seconds), per_worker)
             while len(ended_at) < n and time.monotonic() < limit:
                 for i, pid in enumerate(ids):
                     if i not in ended_at and i in started_at and not hunts.running(pid):
@@ -438,48 +434,45 @@ def drive_round(
     return out
 
 
-# What a frame's time is spent on: (part, the functions whose inclusive CPU time it is, by the end of
-# yappi's full name). Inclusive times nest (a step draws its view), so each row says what it includes.
+# What a frame's time is spent on: (part, the functions whose cumulative time it is, as
+# `Hunts.profile_frames` names them: "file:line name", with * for the line). Times nest (a step draws its
+# view), so each row says what it includes.
 PROFILE_PARTS = (
-    ("frame loop: steps (episode, log row, view content, scene draw)", ("participants.py:* Hunt.step",)),
-    ("  of which the episode's step (physics, sensors, model)", ("episode.py:* Episode.step",)),
-    ("  of which the view's content (walls, targets)", ("first_person.py:* ViewBuilder.content",)),
-    ("  of which drawing changed scene nodes", ("first_person.py:* FirstPersonScene.draw",)),
-    ("frame loop: cameras queued", ("first_person.py:* FirstPersonScene.set_camera",)),
-    ("frame loop: HUD diff and hand-over", ("participants.py:* Hunt.publish",)),
-    ("viser: windows serialised, compressed, sent", ("_infra.py:* _message_producer",)),
-    ("  of which serialising (msgpack preparation)", ("_messages.py:* _prepare_for_serialization",)),
-    ("  of which zstd", ("compress' of 'zstd.ZstdCompressor' objects>",)),
-    ("relay: viser frames both ways", ("relay.py:* down", "relay.py:* up")),
-    ("app sockets: HUD out, keys in", ("study.py:* push", "study.py:* receive")),
+    ("steps (episode, log row, view content, scene draw)", ("participants.py:* step",)),
+    ("  of which the episode's step (physics, sensors, model)", ("episode.py:* step",)),
+    ("  of which the log row to the store's sink", ("sink.py:* write",)),
+    ("  of which the view's content (walls, targets)", ("first_person.py:* content",)),
+    ("  of which drawing changed scene nodes", ("first_person.py:* draw",)),
+    ("cameras (display pose, 2 messages when moved)", ("first_person.py:* set_camera",)),
+    ("flushes (viser sends the client's window)", ("first_person.py:* flush",)),
+    ("HUD diff and hand-over to the app", ("participants.py:* publish",)),
 )
 
 
-def _matches(full_name: str, pattern: str) -> bool:
-    if "*" not in pattern:
-        return full_name.endswith(pattern)
+def _matches(name: str, pattern: str) -> bool:
     head, tail = pattern.split("*", 1)
-    base = full_name.rsplit("/", 1)[-1]
-    return base.startswith(head) and base.endswith(tail) and base[len(head) :].split(" ", 1)[0].isdigit()
+    return name.startswith(head) and name.endswith(tail) and name[len(head) :].split(" ", 1)[0].isdigit()
 
 
-def profile_summary(yappi: Any, frames: int) -> dict[str, Any]:
-    """Per thread CPU seconds, and per part (PROFILE_PARTS) CPU seconds and ms per frame-loop frame."""
-    threads: dict[str, float] = {}
-    for t in yappi.get_thread_stats():
-        threads[f"{t.name} {t.id}"] = t.ttot
-    stats = list(yappi.get_func_stats())
-    parts = []
-    for label, patterns in PROFILE_PARTS:
-        cpu_s = sum(f.ttot for f in stats if any(_matches(f.full_name, p) for p in patterns))
-        parts.append({"part": label, "cpu_s": cpu_s, "ms_per_frame": 1e3 * cpu_s / max(frames, 1)})
-    top = sorted(stats, key=lambda f: f.tsub, reverse=True)[:25]
-    return {
-        "frames": frames,
-        "threads_cpu_s": threads,
-        "parts": parts,
-        "top_self_cpu": [{"function": f.full_name, "self_cpu_s": f.tsub, "calls": f.ncall} for f in top],
-    }
+def profile_summary(profiles: list[dict[str, Any]], per_worker: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Per worker: the frame loop's profiled parts (PROFILE_PARTS) in ms per frame, the top functions,
+    and each thread's share of the worker's CPU over the unprofiled window."""
+    out = {}
+    for p in profiles:
+        frames = max(p["frames"], 1)
+        parts = []
+        for label, patterns in PROFILE_PARTS:
+            cum_s = sum(t for name, t in p["all"].items() if any(_matches(name, q) for q in patterns))
+            parts.append({"part": label, "ms_per_frame": 1e3 * cum_s / frames})
+        total = p["all"].get(next((n for n in p["all"] if _matches(n, "participants.py:* _frame")), ""), 0)
+        out[p["worker"]] = {
+            "frames": p["frames"],
+            "frame_ms_profiled": 1e3 * total / frames,
+            "parts": parts,
+            "top": p["functions"][:15],
+            "thread_cpu_s": per_worker.get(p["worker"], {}).get("thread_cpu_s", {}),
+        }
+    return out
 
 
 def moving_spans(moving: list[tuple[float, bool]], end_t: float) -> list[tuple[float, float]]:
@@ -820,22 +813,25 @@ def report(result: dict[str, Any]) -> str:
                 f"waiting for a CPU {r['frame_thread_runqueue_wait_percent']:.0f} % of the time"
             )
     for r in result["drive"]:
-        if "profile" in r:
-            p = r["profile"]
+        for worker, p in r.get("profile", {}).items():
             lines.append(
-                f"profile, N={r['participants']} (yappi, CPU clock, {p['frames']} frames of the loop):"
+                f"profile, N={r['participants']} W={r['workers']} {worker} (cProfile on the frame loop, "
+                f"{p['frames']} frames, {p['frame_ms_profiled']:.2f} ms a frame under the profiler):"
             )
-            for name, cpu_s in sorted(p["threads_cpu_s"].items(), key=lambda kv: -kv[1]):
-                lines.append(f"  thread {name:<28} {cpu_s:7.2f} s CPU")
             for part in p["parts"]:
-                lines.append(
-                    f"  {part['part']:<66} {part['cpu_s']:7.2f} s  {part['ms_per_frame']:6.2f} ms/frame"
-                )
+                lines.append(f"  {part['part']:<58} {part['ms_per_frame']:6.2f} ms/frame")
+            cpu = p["thread_cpu_s"]
+            total = sum(cpu.values()) or float("nan")
             lines.append(
-                "  top self CPU: "
+                "  threads' share of the worker's CPU (unprofiled window): "
+                + ", ".join(
+                    f"{k} {100 * v / total:.0f} %" for k, v in sorted(cpu.items(), key=lambda kv: -kv[1])
+                )
+            )
+            lines.append(
+                "  top (cumulative ms/frame): "
                 + "; ".join(
-                    f"{t['function'].rsplit('/', 1)[-1]} {t['self_cpu_s']:.2f} s"
-                    for t in p["top_self_cpu"][:12]
+                    f"{t['function']} {1e3 * t['cum_s'] / max(p['frames'], 1):.2f}" for t in p["top"][:10]
                 )
             )
     if result["keys"]:
@@ -874,7 +870,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--presses", type=int, default=40, help="key presses per view mode; 0 skips the browser")
     ap.add_argument("--seed", type=int, default=1, help="seed of the key random walks")
     ap.add_argument("--json", type=Path, help="write the results here")
-    ap.add_argument("--profile", action="store_true", help="profile each round's steady window (yappi)")
+    ap.add_argument(
+        "--profile", action="store_true", help="cProfile the frame loops in the second half of each window"
+    )
     ap.add_argument("--quick", action="store_true", help="2 participants, 6 s, 4 presses (a smoke run)")
     args = ap.parse_args(argv)
     if args.quick:

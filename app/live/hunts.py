@@ -42,6 +42,7 @@ import itertools
 import logging
 import multiprocessing
 import os
+import queue
 import threading
 import time
 import weakref
@@ -131,6 +132,56 @@ class LocalHunts:
             "frame_thread_native_id": getattr(thread, "native_id", None),
             "hunts": self.hub.n_hunts,
             "frame_errors": self.hub.frame_errors,
+            "thread_cpu_s": self.thread_cpu_s(),
+        }
+
+    def thread_cpu_s(self) -> dict[str, float]:
+        """CPU seconds of each of this process's Python threads (Linux /proc; {} elsewhere)."""
+        out: dict[str, float] = {}
+        tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+        for thread in threading.enumerate():
+            try:
+                with open(f"/proc/self/task/{thread.native_id}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except (OSError, IndexError, TypeError):
+                continue
+            name = thread.name.split("-", 1)[0] if thread.name.startswith("worker-call") else thread.name
+            out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick  # utime + stime
+        return out
+
+    def profile_frames(self, seconds: float, top: int = 40) -> dict[str, Any]:
+        """cProfile the frame loop's frames for `seconds` (benchmarks/bench_participants.py --profile):
+        cumulative seconds of each function and the number of frames profiled."""
+        import cProfile
+        import pstats
+
+        profiler = cProfile.Profile()
+        frames = [0]
+        original = self.hub._frame
+
+        def profiled(now: float) -> None:
+            frames[0] += 1
+            profiler.enable()
+            try:
+                original(now)
+            finally:
+                profiler.disable()
+
+        self.hub._frame = profiled
+        try:
+            time.sleep(seconds)
+        finally:
+            self.hub._frame = original
+        stats = pstats.Stats(profiler)
+        rows = []
+        for (file, line, name), (_, ncalls, tottime, cumtime, _) in stats.stats.items():
+            rows.append({"function": f"{os.path.basename(file)}:{line} {name}", "calls": ncalls,
+                         "self_s": tottime, "cum_s": cumtime})  # fmt: skip
+        rows.sort(key=lambda r: -r["cum_s"])
+        return {
+            "frames": frames[0],
+            "functions": rows[:top],
+            "all": {r["function"]: r["cum_s"] for r in rows},
         }
 
     def close(self, reason: str = "stopped") -> None:
@@ -154,11 +205,29 @@ def worker_main(conn: Any, database_url: str, name: str) -> None:
         with send_lock, contextlib.suppress(OSError, EOFError, BrokenPipeError):
             conn.send(message)
 
+    # What the hunts tell (HUDs, ends) leaves through a queue and a sender thread: a pipe write from the
+    # frame loop is a system call, and each one let viser's event loop take the GIL for up to a switch
+    # interval (the profile in docs/app.md, "Capacity"); the sender writes what piled up as one message.
+    outbox: queue.SimpleQueue = queue.SimpleQueue()
+
+    def sender() -> None:
+        while (first := outbox.get()) is not None:
+            batch = [first]
+            with contextlib.suppress(queue.Empty):
+                while len(batch) < 256:
+                    batch.append(outbox.get_nowait())
+            if None in batch:
+                batch = batch[: batch.index(None)]
+                send(("batch", batch))
+                return
+            send(("batch", batch))
+
+    threading.Thread(target=sender, name="worker-sender", daemon=True).start()
     store = Store(database_url)
     local = LocalHunts(
         store,
-        on_done=lambda p, i: send(("done", p, i)),
-        on_hud=lambda p, hud: send(("hud", p, hud)),
+        on_done=lambda p, i: outbox.put(("done", p, i)),
+        on_hud=lambda p, hud: outbox.put(("hud", p, hud)),
     )
     calls = concurrent.futures.ThreadPoolExecutor(4, thread_name_prefix="worker-call")
 
@@ -189,6 +258,7 @@ def worker_main(conn: Any, database_url: str, name: str) -> None:
     finally:
         calls.shutdown(wait=True)
         local.close(reason)  # running hunts end, their rows committed
+        outbox.put(None)  # the sender sends what is left, then stops
         store.close()
         with contextlib.suppress(OSError):
             conn.close()
@@ -260,30 +330,37 @@ class WorkerProcess:
             except Exception:
                 log.exception("hunt worker %s: a message could not be read", self.name)
                 continue
-            kind = message[0]
-            try:
-                if kind == "hud":
-                    self._on_hud(message[1], message[2])
-                elif kind == "done":
-                    self._on_done(message[1], message[2])
-                elif kind == "ret":
-                    future = self._pending.pop(message[1], None)
-                    if future is not None:
-                        if message[2]:
-                            future.set_result(message[3])
-                        else:
-                            kind_name, text = message[3]
-                            error = (
-                                ValueError(text)
-                                if kind_name == "ValueError"
-                                else RuntimeError(f"hunt worker {self.name}: {kind_name}: {text}")
-                            )
-                            future.set_exception(error)
-                elif kind == "ready":
-                    self.port = message[1]
-                    self._ready.set()
-            except Exception:
-                log.exception("hunt worker %s: handling %r failed", self.name, kind)
+            for item in message[1] if message[0] == "batch" else (message,):
+                self._handle(item)
+        self._gone()
+
+    def _handle(self, message: tuple) -> None:
+        kind = message[0]
+        try:
+            if kind == "hud":
+                self._on_hud(message[1], message[2])
+            elif kind == "done":
+                self._on_done(message[1], message[2])
+            elif kind == "ret":
+                future = self._pending.pop(message[1], None)
+                if future is not None:
+                    if message[2]:
+                        future.set_result(message[3])
+                    else:
+                        kind_name, text = message[3]
+                        error = (
+                            ValueError(text)
+                            if kind_name == "ValueError"
+                            else RuntimeError(f"hunt worker {self.name}: {kind_name}: {text}")
+                        )
+                        future.set_exception(error)
+            elif kind == "ready":
+                self.port = message[1]
+                self._ready.set()
+        except Exception:
+            log.exception("hunt worker %s: handling %r failed", self.name, kind)
+
+    def _gone(self) -> None:
         self.alive = False
         self._ready.set()  # wake anyone waiting: they see alive = False
         for future in list(self._pending.values()):
@@ -564,6 +641,18 @@ class Hunts:
             with contextlib.suppress(HuntsUnavailable, concurrent.futures.TimeoutError):
                 out.append(worker.call("stats") | {"worker": worker.name})
         return out
+
+    def profile_frames(self, seconds: float) -> list[dict[str, Any]]:
+        """Each live process's frame loop under cProfile for `seconds`, at once (benchmarks)."""
+        if self._local is not None:
+            return [self._local.profile_frames(seconds) | {"worker": "local"}]
+        workers = self._live()
+        with concurrent.futures.ThreadPoolExecutor(max(len(workers), 1)) as pool:
+            runs = [
+                pool.submit(w.call, "profile_frames", seconds, timeout_s=seconds + CALL_TIMEOUT_S)
+                for w in workers
+            ]
+            return [run.result() | {"worker": w.name} for run, w in zip(runs, workers, strict=True)]
 
     def worker_of(self, participant_id: str) -> tuple[str, int | None] | None:
         """(name, process id) of the worker holding the participant (None: none, or `workers=0`)."""
