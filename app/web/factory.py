@@ -27,6 +27,7 @@ from app.live.manager import AnonymousLimits, RunManager
 from app.web import data, pages, runs, study
 from app.web.auth import SameOriginWrites, ensure_admin_token
 from app.web.relay import FIRST_PERSON_VIEW, OBSERVER_VIEW, relay_viser
+from app.web.routing import InstanceCookie
 from app.web.settings import Settings, default_settings
 
 log = logging.getLogger("treasurehunt.web")
@@ -128,6 +129,8 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
     )
     app.state.settings = settings
     app.add_middleware(SameOriginWrites, allowed_origins=settings.allowed_origins)
+    # outermost: a refused write is pinned too (behind a proxy, docs/app.md "Several app instances")
+    app.add_middleware(InstanceCookie, worker_id=settings.worker_id)
     app.include_router(pages.router)
     app.include_router(runs.router)
     app.include_router(data.router)
