@@ -15,10 +15,15 @@ from tests.app.web.server import free_port
 
 
 class Served:
-    """One data directory and port; `start()` / `kill()` (SIGKILL: a crash) / `stop()` (SIGTERM)."""
+    """One data directory and port; `start()` / `kill()` (SIGKILL: a crash) / `stop()` (SIGTERM). `env`:
+    TREASUREHUNT_* settings of this instance (e.g. TREASUREHUNT_WORKER_ID, TREASUREHUNT_DATABASE_URL: without
+    one it uses the SQLite file in `data_dir`, whatever the test process's environment says)."""
 
-    def __init__(self, data_dir: Path, token: str, port: int | None = None) -> None:
+    def __init__(
+        self, data_dir: Path, token: str, port: int | None = None, env: dict[str, str] | None = None
+    ) -> None:
         self.data_dir, self.token = data_dir, token
+        self.env = dict(env or {})
         self.port = port or free_port()
         self.proc: subprocess.Popen | None = None
         self.log = data_dir.parent / f"serve-{self.port}.log"
@@ -30,6 +35,7 @@ class Served:
     def start(self, timeout_s: float = 60) -> Served:
         env = {**os.environ, "TREASUREHUNT_ADMIN_TOKEN": self.token}
         env.pop("TREASUREHUNT_DATABASE_URL", None)
+        env.update(self.env)
         cmd = [
             sys.executable,
             "-m",
