@@ -12,6 +12,7 @@ import os
 import subprocess
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
 
 import httpx
 import pytest
@@ -19,8 +20,8 @@ import pytest
 from tools.nginx import NGINX, nginx_available, nginx_config, nginx_http_config, running_nginx
 
 
-@pytest.fixture(autouse=True)
-def _nginx():
+@pytest.fixture
+def nginx():
     if not nginx_available():
         if os.environ.get("TREASUREHUNT_REQUIRE_POSTGRES") == "1":
             pytest.fail(f"TREASUREHUNT_REQUIRE_POSTGRES=1 but {NGINX} is missing (apt-get install nginx)")
@@ -68,7 +69,7 @@ class _Handler(BaseHTTPRequestHandler):
 
 
 @pytest.fixture
-def servers():
+def servers(nginx):
     made = {name: Named(name) for name in ("a", "b")}
     yield made
     for server in made.values():
@@ -117,7 +118,7 @@ def test_an_instance_dying_mid_request_re_sends_gets_only(servers, tmp_path):
         assert "upstream prematurely closed" in (run / "error.log").read_text()
 
 
-def test_the_config_for_three_machines_passes_nginx_t(tmp_path):
+def test_the_config_for_three_machines_passes_nginx_t(nginx, tmp_path):
     instances = {"a": "10.0.0.5:8000", "b": "10.0.0.6:8000", "c": 8003}
     text = nginx_config(instances, 8080, tmp_path)
     for name in instances:
@@ -147,3 +148,9 @@ def test_the_config_for_three_machines_passes_nginx_t(tmp_path):
 def test_bad_instances_are_refused_by_name(instances, message):
     with pytest.raises(ValueError, match=message):
         nginx_http_config(instances, 80)
+
+
+def test_the_docs_show_what_the_generator_writes():
+    docs = (Path(__file__).resolve().parents[3] / "docs" / "app.md").read_text()
+    shown = docs.split("## Several app instances", 1)[1].split("```nginx\n", 1)[1].split("```", 1)[0]
+    assert shown == nginx_http_config({"a": "10.0.0.5:8000", "b": "10.0.0.6:8000"}, 80)
