@@ -13,7 +13,7 @@
 | anonymous_start_window_s | TREASUREHUNT_ANONYMOUS_START_WINDOW_S | …in any 300 s |
 | max_upload_bytes | TREASUREHUNT_MAX_UPLOAD_BYTES | 2 MB per uploaded file |
 | allowed_origins | TREASUREHUNT_ALLOWED_ORIGINS | more origins for websockets (JSON list): a proxy's |
-| worker_id | TREASUREHUNT_WORKER_ID | none; `w1` makes run ids `w1-…` (several processes, docs/app.md) |
+| worker_id | TREASUREHUNT_WORKER_ID | none; `a`: run ids `a-…`, cookie th_instance=a (several instances) |
 | hunt_workers | TREASUREHUNT_HUNT_WORKERS | one per core: processes the hunts run in (0: none) |
 """
 
@@ -46,8 +46,9 @@ class Settings(BaseSettings):
     anonymous_start_window_s: float = Field(300.0, gt=0)
     max_upload_bytes: int = Field(2_000_000, ge=1_000)
     allowed_origins: list[str] = []
-    # with several app processes behind one proxy: each process's name, put in front of its run ids so
-    # the proxy can send a run's requests and websockets to the process that holds it (docs/app.md)
+    # with several app instances behind one proxy: each instance's name, put in front of its run ids and
+    # in the th_instance cookie (app.web.routing), so the proxy can send a run's and a participant's
+    # requests and websockets to the instance that holds them (docs/app.md, "Several app instances")
     worker_id: str = Field("", pattern=r"^[a-z0-9]{0,16}$")
     # the participants' hunts run in this many worker processes (app.live.hunts); None: one per core
     hunt_workers: int | None = Field(None, ge=0, le=64)
