@@ -44,7 +44,6 @@ import os
 import statistics
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -250,21 +249,6 @@ def run_clients(spec: ClientSpec) -> dict[str, Any]:
 # The server side: one round of N participants.
 
 
-def schedstat_s(tid: int | str = "self") -> tuple[float, float]:
-    """(CPU time, time runnable but waiting for a CPU) of thread `tid` of this process, in seconds (Linux
-    /proc schedstat; "self": summed over all the process's threads). (nan, nan) where /proc lacks it."""
-    tasks = [str(tid)] if tid != "self" else os.listdir("/proc/self/task")
-    cpu = wait = 0.0
-    try:
-        for t in tasks:
-            with open(f"/proc/self/task/{t}/schedstat") as f:
-                run_ns, wait_ns, _ = f.read().split()
-            cpu, wait = cpu + int(run_ns) / 1e9, wait + int(wait_ns) / 1e9
-    except (OSError, ValueError):
-        return float("nan"), float("nan")
-    return cpu, wait
-
-
 def setup_participants(url: str, n: int, horizon_s: float) -> tuple[list[Any], list[str], list[str]]:
     """Upload the study, walk `n` participants to the hunt and start it.
 
@@ -350,10 +334,6 @@ def drive_round(
         store = server.app.state.store
         ids = [p.id for p in sorted(store.list_participants(STUDY), key=lambda p: p.external_pid or "")]
         spec = ClientSpec(ws_url, url, STUDY, tuple(cookies), tuple(paths), horizon_s, seed)
-        local = hunts.local_hub
-        frame_tid = (
-            next(t.native_id for t in threading.enumerate() if t.name == "participants") if local else None
-        )
         ctx = multiprocessing.get_context("spawn")
         with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
             future = pool.submit(run_clients, spec)
@@ -374,13 +354,11 @@ def drive_round(
             time.sleep(max(w0 - time.monotonic(), 0))
             before = {s["worker"]: s for s in hunts.stats()}
             cpu0, t0, load0 = time.process_time(), time.monotonic(), os.getloadavg()
-            sched0 = schedstat_s(frame_tid) if local else (float("nan"), float("nan"))
             if profile:  # the unprofiled half is the measurement; the profile runs in the other half
                 w1 = t0 + (w1 - t0) / 2
             time.sleep(max(w1 - time.monotonic(), 0))
             after = {s["worker"]: s for s in hunts.stats()}
             cpu1, t1, load1 = time.process_time(), time.monotonic(), os.getloadavg()
-            sched1 = schedstat_s(frame_tid) if local else (float("nan"), float("nan"))
             per_worker = {}
             for name, b in before.items():
                 a = after.get(name)
@@ -425,10 +403,6 @@ def drive_round(
     )
     out["workers"] = workers
     out["nginx"] = nginx
-    wall = t1 - t0
-    if local:
-        out["frame_thread_cpu_percent"] = 100 * (sched1[0] - sched0[0]) / wall
-        out["frame_thread_runqueue_wait_percent"] = 100 * (sched1[1] - sched0[1]) / wall
     if profile:
         out["profile"] = profiled
     return out
@@ -806,11 +780,6 @@ def report(result: dict[str, Any]) -> str:
                 f"{w['p99_ms']:.2f} max {w['max_ms']:.1f} ms (its CPU time p50 {w['cpu']['p50_ms']:.2f} p99 "
                 f"{w['cpu']['p99_ms']:.2f} ms), {w['rate_hz']:.1f} Hz, CPU "
                 f"{w['cpu_percent_of_a_core']:.0f} % of a core, frames that raised {w['frame_errors']}"
-            )
-        if "frame_thread_cpu_percent" in r:
-            lines.append(
-                f"        frame thread CPU {r['frame_thread_cpu_percent']:.0f} % of a core, runnable but "
-                f"waiting for a CPU {r['frame_thread_runqueue_wait_percent']:.0f} % of the time"
             )
     for r in result["drive"]:
         for worker, p in r.get("profile", {}).items():

@@ -336,8 +336,9 @@ class FirstPersonScene:
             return False
         self._camera = camera
         m = self._messages
-        self._queue(m.SetCameraPositionMessage(camera[0]))
-        self._queue(m.SetCameraLookAtMessage(camera[1]))
+        with self._client.atomic():  # one wake-up of viser's loop for both (each is a system call)
+            self._queue(m.SetCameraPositionMessage(camera[0]))
+            self._queue(m.SetCameraLookAtMessage(camera[1]))
         return True
 
     def _draw_sky(self, fog_radius_m: float | None) -> None:
@@ -368,13 +369,18 @@ class FirstPersonScene:
                 )
             )
             return
-        with self._client.atomic():  # the browser never draws new vertices with old faces
-            for handle, (vertices, faces) in zip(self._wall_handles, panels, strict=True):
-                handle.vertices = vertices  # a props update each: cheaper than a node created again
-                handle.faces = faces
+        for handle, (vertices, faces) in zip(self._wall_handles, panels, strict=True):
+            handle.vertices = vertices  # a props update each (in draw's atomic block: the browser never
+            handle.faces = faces  # draws new vertices with old faces): cheaper than a node created again
 
     def draw(self, content: ViewContent) -> None:
+        """Draw what changed. One atomic block: the browser applies it at once, and viser's loop is woken
+        once for it, not once per message (each wake-up is a system call, and the GIL may go with it)."""
         self._unflushed = True
+        with self._client.atomic():
+            self._draw(content)
+
+    def _draw(self, content: ViewContent) -> None:
         scene = self._client.scene
         if self._fog != (content.fog_radius_m,):
             self._fog = (content.fog_radius_m,)

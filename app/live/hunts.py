@@ -122,14 +122,12 @@ class LocalHunts:
         """For benchmarks: this process's frame loop durations and CPU."""
         from app.live.participants import FRAME_HZ
 
-        thread = next((t for t in threading.enumerate() if t.name == "participants"), None)
         return {
             "pid": os.getpid(),
             "frame_times_s": list(self.hub.frame_times_s),
             "frame_cpu_s": list(self.hub.frame_cpu_s),
             "frame_hz": FRAME_HZ,
             "cpu_s": time.process_time(),
-            "frame_thread_native_id": getattr(thread, "native_id", None),
             "hunts": self.hub.n_hunts,
             "frame_errors": self.hub.frame_errors,
             "thread_cpu_s": self.thread_cpu_s(),

@@ -163,13 +163,17 @@ class Hunt:
         self.keyboard.decide(Classify(target, value))
 
     # -- time ------------------------------------------------------------------------------------------
-    def attach(self, client: Any) -> None:
+    def attach(self, client: Any, start_at: Callable[[float], float] | None = None) -> None:
+        """Draw the view into `client`'s scene. The first view starts the clock: the first step at
+        `start_at(dt_s)` (the hub's choice of phase), else now."""
         view = FirstPersonScene(client, self.eye_height_m, self.content.pose)
         view.draw(self.content)
         view.flush()
         self.views[client.client_id] = view
         if self.next_step_at is None:
-            self.next_step_at = self.last_step_at = time.monotonic()
+            self.next_step_at = self.last_step_at = (
+                start_at(self.dt_s) if start_at is not None else time.monotonic()
+            )
 
     def detach(self, client_id: int) -> None:
         self.views.pop(client_id, None)
@@ -279,10 +283,13 @@ class ParticipantHub:
         self.server.on_client_connect(self._on_client)
         self.server.on_client_disconnect(self._on_client_gone)
         self._stop = threading.Event()
-        self._wake = threading.Event()  # a key changed: draw that participant's camera now
+        self._stopped = threading.Event()  # the loop saw the stop: no frame runs any more
         self._dirty: set[str] = set()  # participants whose keys changed since the last frame
-        self._thread = threading.Thread(target=self._run, name="participants", daemon=True)
-        self._thread.start()
+        self._nudge_pending = False
+        # The frames run on viser's own event loop thread (module docstring: Frames), as callbacks
+        self._loop = self.server._websock_server._background_event_loop
+        self._next_frame = time.monotonic()
+        self._loop.call_soon_threadsafe(self._tick)
 
     @property
     def port(self) -> int:
@@ -311,7 +318,7 @@ class ParticipantHub:
         if hunt is not None:
             with hunt.lock:
                 if not hunt.done:
-                    hunt.attach(client)
+                    hunt.attach(client, self._step_phase)
 
     def _on_client_gone(self, client: Any) -> None:
         with self._lock:
@@ -339,14 +346,33 @@ class ParticipantHub:
         with new.lock:
             for cid in clients:
                 if cid in handles:
-                    new.attach(handles[cid])
+                    new.attach(handles[cid], self._step_phase)
         return new
+
+    def _step_phase(self, dt_s: float) -> float:
+        """When a hunt starting now takes its first step: in the frame of its step period (dt_s spans
+        dt_s / frame_s frames) that the fewest running hunts step in, so that the steps of a batch of
+        participants who start together spread over the frames instead of piling into one."""
+        now = time.monotonic()
+        slots = max(round(dt_s / self._frame_s), 1)
+        counts = [0] * slots
+        with self._lock:
+            hunts = list(self._hunts.values())
+        for hunt in hunts:
+            at = hunt.next_step_at
+            if at is not None and not hunt.done and hunt.dt_s == dt_s:
+                counts[int(((at - now) % dt_s) / self._frame_s) % slots] += 1
+        return now + counts.index(min(counts)) * self._frame_s
 
     def nudge(self, participant_id: str) -> None:
         """The participant's keys changed: send their camera now, not at the next frame (~1 ms, not 33)."""
         with self._lock:
             self._dirty.add(participant_id)
-        self._wake.set()
+            if self._nudge_pending:
+                return
+            self._nudge_pending = True
+        with contextlib.suppress(RuntimeError):  # the loop is closed: the server is stopping
+            self._loop.call_soon_threadsafe(self._nudged)
 
     @property
     def n_hunts(self) -> int:
@@ -372,8 +398,9 @@ class ParticipantHub:
     def close(self, reason: str = "stopped") -> None:
         """Stop the frame loop and every hunt (their logs end with `reason`), then the viser server."""
         self._stop.set()
-        self._wake.set()
-        self._thread.join(timeout=5)
+        with contextlib.suppress(RuntimeError):
+            self._loop.call_soon_threadsafe(self._tick)  # sees the stop at once
+            self._stopped.wait(timeout=5)
         with self._lock:
             hunts = list(self._hunts.values())
             self._hunts.clear()
@@ -384,30 +411,41 @@ class ParticipantHub:
             self.server.stop()
 
     # -- the frame loop -----------------------------------------------------------------------------
-    def _run(self) -> None:
-        next_frame = time.monotonic()
-        while not self._stop.is_set():
-            started = time.monotonic()
-            with self._lock:
-                dirty, self._dirty = self._dirty, set()
-            try:
-                if started >= next_frame:
-                    cpu = time.thread_time()
-                    self._frame(started)
-                    self.frame_times_s.append(time.monotonic() - started)
-                    self.frame_cpu_s.append(time.thread_time() - cpu)
-                else:
-                    self._cameras(dirty, started)
-            except Exception:
-                self.frame_errors += 1
-                log.exception("participants' frame failed")
-            now = time.monotonic()
-            if now >= next_frame:
-                next_frame += self._frame_s
-                if next_frame < now:
-                    next_frame = now + self._frame_s  # late: do not try to catch up frames, steps catch up
-            self._wake.wait(max(next_frame - time.monotonic(), 0.0))
-            self._wake.clear()
+    def _tick(self) -> None:
+        """One frame, on viser's event loop; it schedules the next. Running there, and not on a thread
+        of its own, the frame never waits for the GIL while viser's loop serialises and compresses the
+        windows it queued (one thread holds both): at 20 participants a frame thread's p99 was ~2.5× its
+        CPU time (benchmarks/bench_participants.py, docs/app.md "Capacity")."""
+        if self._stop.is_set():
+            self._stopped.set()
+            return
+        started = time.monotonic()
+        try:
+            cpu = time.thread_time()
+            self._frame(started)
+            self.frame_times_s.append(time.monotonic() - started)
+            self.frame_cpu_s.append(time.thread_time() - cpu)
+        except Exception:
+            self.frame_errors += 1
+            log.exception("participants' frame failed")
+        now = time.monotonic()
+        self._next_frame += self._frame_s
+        if self._next_frame < now:
+            self._next_frame = now + self._frame_s  # late: do not try to catch up frames, steps catch up
+        self._loop.call_at(self._next_frame, self._tick)  # the loop's clock is time.monotonic
+
+    def _nudged(self) -> None:
+        """Keys changed (`nudge`): those participants' cameras now, between frames."""
+        with self._lock:
+            dirty, self._dirty = self._dirty, set()
+            self._nudge_pending = False
+        if self._stop.is_set():
+            return
+        try:
+            self._cameras(dirty, time.monotonic())
+        except Exception:
+            self.frame_errors += 1
+            log.exception("participants' cameras failed")
 
     def _cameras(self, participants: set[str], now: float) -> None:
         """Between frames: only the cameras of participants whose keys just changed."""
