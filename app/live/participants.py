@@ -1,4 +1,5 @@
-"""The participants' hunts: one loopback viser server for everyone, a per-client scene for each view.
+"""The participants' hunts of one process (a hunt worker's, app.live.hunts): one loopback viser server for
+all of them, a per-client scene for each view.
 
 | part | what |
 |---|---|
@@ -6,8 +7,8 @@
 |        | `KeyboardStrategy`, rows written through the store's sink as they happen, the participant's |
 |        | view (`first_person`) and HUD computed from the episode's state |
 | `ParticipantHub` | the shared viser server (DESIGN §6: per-client scenes on one server held 20 |
-|                  | participants at 20 Hz; a server each did not), the 30 Hz frame loop thread, the binding |
-|                  | of viser clients to participants |
+|                  | participants at 20 Hz; a server each did not), the 30 Hz frames, the binding of viser |
+|                  | clients to participants |
 
 Binding: viser does not say who a connection is. The app's relay authenticates the participant, asks the
 hub for a one-time nonce (`bind_nonce`) and sends it upstream as the `X-Treasurehunt-Bind` header; the hub
@@ -15,11 +16,14 @@ reads it when viser accepts the connection and from then on draws that participa
 client's scene. A connection without a valid nonce is given nothing (nothing is ever put on `server.scene`).
 A reload is a new client: it gets the view rebuilt from the episode's state.
 
-Frames: every 1/30 s each view's camera is re-asserted at the avatar's pose, moved on from the last step by
-the keys held now (at most one step ahead); when a participant's keys change, their camera is sent at once
-(`nudge`), so a key shows within a few milliseconds instead of after the next 10 Hz step; the step then
-corrects the pose (a wall stops the body). Scene content changes at steps only, and only when it changed.
-The clock of a hunt starts when its first view is attached.
+Frames: every 1/30 s each view's camera is set at the avatar's pose, moved on from the last step by the
+keys held now (at most one step ahead), and sent only if it moved; when a participant's keys change, their
+camera is sent at once (`nudge`), so a key shows within a few milliseconds instead of after the next 10 Hz
+step; the step then corrects the pose (a wall stops the body). Scene content changes at steps only, and
+only what changed is sent: a view whose camera and scene did not change is sent nothing. The frames run
+as callbacks on viser's own event loop thread, so that they never wait for the GIL while that loop
+serialises and compresses what they queued (`_tick`). The clock of a hunt starts when its first view is
+attached, its first step in the frame of the step period the fewest hunts step in (`_step_phase`).
 
 Keys expire: a keys message holds for `KEY_HOLD_S` of the hunt's clock. The page repeats it every
 `KEY_REFRESH_MS` while a key is held; a step scheduled more than `KEY_HOLD_S` after the last keys message
