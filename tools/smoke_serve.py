@@ -13,8 +13,10 @@ and checks what a newcomer does next:
 | watch | a run started through `POST /api/runs` draws its robots: a viser frame through the app's |
 |  | relay holds every lane's `/lane{i}/robot` node, and the run steps |
 | study | the demo study can be entered (`POST /api/study/demo/enter`) and its first view is served |
+| hunt | a participant walked to the demo's hunt starts it, and its view is drawn through the relay (by |
+|  | a hunt worker process) |
 | stop | SIGINT to the process group (Ctrl-C in a terminal) ends it with exit status 0, no traceback, |
-|  | and the watch run is committed with an end row `stopped` |
+|  | and the watch run and the hunt are committed with end rows `stopped` |
 
 Run it with the test venv's python (it uses httpx, msgpack and zstandard through tests/app/viser_probe.py).
 Each phase's duration is printed, so CI's log says what each part costs. Exit status 0 when every check
@@ -250,6 +252,31 @@ def check_study() -> None:
             raise SmokeFailure(f"the demo study's first view answered {view.status_code}: {view.text[:300]}")
 
 
+def check_hunt() -> str:
+    """Walk a participant of the demo study to the hunt, start it and see its view drawn through the relay
+    (by a hunt worker process: `serve` starts one per core); returns the participant's recruitment id."""
+    import httpx
+
+    from tests.app.viser_probe import open_probe
+    from tests.app.web.study_flow import cookie_header, walk_to_active
+
+    base = f"http://127.0.0.1:{PORT}"
+    with httpx.Client(base_url=base, timeout=60) as client:
+        walk_to_active(client, "demo", pid="smoke-hunter")
+        r = client.post("/api/study/demo/active/start")
+        if r.status_code != 200:
+            raise SmokeFailure(f"starting the demo hunt answered {r.status_code}: {r.text[:300]}")
+        url = f"ws://127.0.0.1:{PORT}{r.json()['viser_path']}"
+        with open_probe(url, extra_headers={"Cookie": cookie_header(client)}, origin=base) as probe:
+            probe.wait_for(lambda s: "/floor" in s.nodes, timeout_s=60, description="the hunt's view")
+        deadline = time.monotonic() + 30
+        while not client.get("/api/study/demo/view").json().get("running"):
+            if time.monotonic() > deadline:
+                raise SmokeFailure("the demo hunt never ran")
+            time.sleep(0.2)
+    return "smoke-hunter"
+
+
 def check_committed(data_dir: Path, run_id: str) -> None:
     from app.store import Store, database_url_for
 
@@ -260,6 +287,16 @@ def check_committed(data_dir: Path, run_id: str) -> None:
         ends = [log.end for s in sessions for log in store.episode_logs(s.id)]
         if not ends or any(end is None or end["reason"] != "stopped" for end in ends):
             raise SmokeFailure(f"the watch run {run_id} was not committed with end rows 'stopped': {ends}")
+
+
+def check_hunt_committed(data_dir: Path) -> None:
+    from app.store import Store, database_url_for
+
+    with Store(database_url_for(data_dir)) as store:
+        [p] = [p for p in store.list_participants("demo") if p.external_pid == "smoke-hunter"]
+        ends = store.episode_end_reasons(p.progress["session_id"])
+    if list(ends.values()) != ["stopped"]:
+        raise SmokeFailure(f"the demo hunt was not committed with an end row 'stopped' at SIGINT: {ends}")
 
 
 def smoke(mode: str, keep: bool) -> int:
@@ -300,6 +337,8 @@ def smoke(mode: str, keep: bool) -> int:
             run_id = check_watch()
         with phase("enter the demo study"):
             check_study()
+        with phase("a hunt of the demo study, drawn by a hunt worker"):
+            check_hunt()
         with phase("SIGINT"):
             os.killpg(proc.pid, signal.SIGINT)
             try:
@@ -312,6 +351,7 @@ def smoke(mode: str, keep: bool) -> int:
             if "Traceback" in output:
                 raise SmokeFailure("the server printed a traceback")
             check_committed(data_dir, run_id)
+            check_hunt_committed(data_dir)
         print(f"[smoke] {mode}: every check passed")
         return 0
     except (SmokeFailure, subprocess.CalledProcessError, subprocess.TimeoutExpired, OSError) as exc:
