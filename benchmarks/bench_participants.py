@@ -249,6 +249,29 @@ def run_clients(spec: ClientSpec) -> dict[str, Any]:
 # The server side: one round of N participants.
 
 
+def child_pids(pid: int) -> list[int]:
+    """The processes whose parent is `pid` (Linux /proc)."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            with contextlib.suppress(OSError, IndexError, ValueError), open(f"/proc/{entry}/stat") as f:
+                if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.append(int(entry))
+    return out
+
+
+def proc_cpu_s(pids: list[int]) -> float:
+    """CPU seconds (user + system) of the processes `pids` so far (Linux /proc)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    for pid in pids:
+        with contextlib.suppress(OSError, IndexError, ValueError):
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
 def setup_participants(url: str, n: int, horizon_s: float) -> tuple[list[Any], list[str], list[str]]:
     """Upload the study, walk `n` participants to the hunt and start it.
 
@@ -322,11 +345,15 @@ def drive_round(
         server = LiveServer(settings).start()
         stack.callback(server.stop)
         url, ws_url = server.url, server.ws_url
+        nginx_pids: list[int] = []
         if nginx:
             from tools.nginx import running_nginx
 
-            url = stack.enter_context(running_nginx({"a": server.port}))
+            run_dir = Path(tmp) / "nginx"
+            url = stack.enter_context(running_nginx({"a": server.port}, run_dir=run_dir))
             ws_url = "ws" + url[len("http") :]
+            master = int((run_dir / "nginx.pid").read_text())
+            nginx_pids = [master, *child_pids(master)]
         hunts = server.app.state.hunts
         hunts.warm()  # as `treasurehunt serve` does at start
         time.sleep(warmup_s)  # the warm-up a running server has had
@@ -354,11 +381,13 @@ def drive_round(
             time.sleep(max(w0 - time.monotonic(), 0))
             before = {s["worker"]: s for s in hunts.stats()}
             cpu0, t0, load0 = time.process_time(), time.monotonic(), os.getloadavg()
+            nginx0 = proc_cpu_s(nginx_pids)
             if profile:  # the unprofiled half is the measurement; the profile runs in the other half
                 w1 = t0 + (w1 - t0) / 2
             time.sleep(max(w1 - time.monotonic(), 0))
             after = {s["worker"]: s for s in hunts.stats()}
             cpu1, t1, load1 = time.process_time(), time.monotonic(), os.getloadavg()
+            nginx1 = proc_cpu_s(nginx_pids)
             per_worker = {}
             for name, b in before.items():
                 a = after.get(name)
@@ -403,6 +432,7 @@ def drive_round(
     )
     out["workers"] = workers
     out["nginx"] = nginx
+    out["nginx_cpu_percent_of_a_core"] = 100 * (nginx1 - nginx0) / (t1 - t0) if nginx else None
     if profile:
         out["profile"] = profiled
     return out
@@ -774,6 +804,9 @@ def report(result: dict[str, Any]) -> str:
             f"{steps} of {r['expected_steps']}; ends {sorted(set(map(str, r['ended'])))}"
             + (f"; client errors {sorted(set(r['errors']))}" if r["errors"] else "")
         )
+        if r.get("nginx_cpu_percent_of_a_core") is not None:
+            nginx_cpu = r["nginx_cpu_percent_of_a_core"]
+            lines.append(f"        nginx (master and worker): CPU {nginx_cpu:.0f} % of a core")
         for name, w in r["per_worker"].items():
             lines.append(
                 f"        {name} (pid {w['pid']}, {w['hunts']} hunts): frame p50 {w['p50_ms']:.2f} p99 "
