@@ -10,13 +10,17 @@ interface:
 | decide | the softmax draw above, from what it has seen (targets detected from step 1 on: step 0's |
 |        | observation is not in the event log, so the fit could not see those detections) |
 | go | drives to a cell within `reach_m` of j with line of sight, on a 0.2 m grid (Dijkstra); the grid holds |
-|    | the obstacle map in known-map mode, else the obstacle points its depth rays have hit so far |
+|    | the obstacle map in known-map mode, else the obstacle points its depth rays have hit so far; |
+|    | inside a wall's inflation, first straight out to the cell that starts the shortest way (`_escape`) |
+| give up | no way known from anywhere it can drive to straight, 4 s driving without moving 0.1 m, or no |
+|         | goal cell j is in S_I from: j is set aside until an explore leg ends or j is in view again |
 | read | faces j and observes its next feature once per step, standing still, until k are read |
 | classify | states argmax_y P(y | revealed); k = 0 classifies at once, without moving |
 | explore | with nothing to decide: drives to a random reachable cell, turns a full circle there, repeats; |
 |         | inside a wall's inflation (pressed against it), first to the nearest cell clear of it |
 
-It commits to a choice until the target is classified; it never reads more than the budget left (J ≤ R),
+It commits to a choice until the target is classified or given up (a false alarm next to a wall, a target
+behind a wall with no way known round it); it never reads more than the budget left (J ≤ R),
 since the choice set stops at R − J. Under fog its pose is odometry, which is the frame it plans in.
 Parameters: ω_B per bit, ω_D per metre, ω_J per feature, τ the temperature; only ω/τ shapes behaviour.
 """
@@ -64,11 +68,21 @@ class SoftmaxMoneyParams:
         return (self.omega_B / t, self.omega_D / t, self.omega_J / t)
 
 
+ESCAPE_M = 1.0  # how far a straight escape from a wall's inflation may go
+ESCAPE_TRIES = 24  # candidate escape cells checked for a clear straight line, best first
+STALL_STEPS = 40  # 4 s going without moving 0.1 m: whatever it presses against, it is not getting there
+BAN_ROUNDS = 2  # goal areas given up (target not in S_I from there) before the target is set aside
+
 _NEIGHBOURS = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))
 
 
 class _Grid:
-    """A 2D grid of free/blocked cells with shortest-path distances to a goal set (8-connected)."""
+    """A 2D grid of free/blocked cells with shortest-path distances to a goal set (8-connected).
+
+    A cell is blocked when its centre lies within `inflate_m` of an obstacle (the body's radius plus a
+    margin): paths keep the body that margin off the walls. What was hit is also kept on a fine raster
+    (`fine_m`), for the one question the inflation answers too coarsely: can the body itself move
+    straight from here to there (`line_clear`)?"""
 
     def __init__(
         self, x0: float, y0: float, width_m: float, height_m: float, cell_m: float, inflate_m: float
@@ -81,6 +95,28 @@ class _Grid:
         self.centres = np.column_stack([(ix.ravel() + 0.5) * cell_m + x0, (iy.ravel() + 0.5) * cell_m + y0])
         self.blocked = np.zeros(self.nx * self.ny, dtype=bool)
         self._flat = np.arange(self.nx * self.ny).reshape(self.ny, self.nx)
+        self.fine_m = cell_m / 4
+        self.hit = np.zeros((self.ny * 4, self.nx * 4), dtype=bool)  # fine cells holding an obstacle point
+
+    def _mark_hits(self, points: np.ndarray) -> None:
+        jx = np.floor((points[:, 0] - self.x0) / self.fine_m).astype(int)
+        jy = np.floor((points[:, 1] - self.y0) / self.fine_m).astype(int)
+        ok = (jx >= 0) & (jx < self.hit.shape[1]) & (jy >= 0) & (jy < self.hit.shape[0])
+        self.hit[jy[ok], jx[ok]] = True
+
+    def line_clear(self, p: np.ndarray, q: np.ndarray, radius_m: float) -> bool:
+        """Whether a disc of `radius_m` moved straight from p to q stays off everything hit so far (to
+        the fine raster's resolution: hits are taken at their fine cell's centre)."""
+        f = self.fine_m
+        lo = (np.minimum(p, q) - radius_m - (self.x0, self.y0)) / f
+        hi = (np.maximum(p, q) + radius_m - (self.x0, self.y0)) / f
+        x0, y0 = max(0, int(lo[0])), max(0, int(lo[1]))
+        x1, y1 = min(self.hit.shape[1], int(hi[0]) + 1), min(self.hit.shape[0], int(hi[1]) + 1)
+        jy, jx = np.nonzero(self.hit[y0:y1, x0:x1])
+        if len(jx) == 0:
+            return True
+        pts = np.column_stack([(jx + x0 + 0.5) * f + self.x0, (jy + y0 + 0.5) * f + self.y0])
+        return bool(point_segment_distance(pts, p[None, :], q[None, :]).min() >= radius_m)
 
     def cell_of(self, x: float, y: float) -> int:
         ix = min(self.nx - 1, max(0, int((x - self.x0) / self.cell)))
@@ -88,6 +124,11 @@ class _Grid:
         return iy * self.nx + ix
 
     def block_polygons(self, polygons: tuple, boundary: tuple | None) -> None:
+        for vertices in (*polygons, *(() if boundary is None else (boundary,))):
+            v = np.asarray(vertices, dtype=float)
+            for a, b in zip(v, np.roll(v, -1, axis=0), strict=True):  # the edges, on the fine raster
+                n = max(2, math.ceil(math.dist(a, b) / (0.5 * self.fine_m)) + 1)
+                self._mark_hits(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
         for vertices in polygons:
             v = np.asarray(vertices, dtype=float)
             a, b = v, np.roll(v, -1, axis=0)
@@ -100,15 +141,20 @@ class _Grid:
             self.blocked |= ~inside | near
 
     def block_points(self, points: np.ndarray) -> None:
-        """Block the cells within the inflation radius of these obstacle points."""
+        """Block the cells whose centre lies within the inflation radius of these obstacle points. (It
+        used to block every cell whose centre was within inflation + half a cell of the centre of the
+        point's cell: up to 0.45 m for the 0.3 m asked, which closed lab-3's 0.78 m passage to its
+        0.3 m wide robot and pinned it there, issue 19.)"""
         if len(points) == 0:
             return
-        r = math.ceil(self.inflate / self.cell)
-        dx, dy = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1))
-        disc = (dx * dx + dy * dy) * self.cell**2 <= (self.inflate + 0.5 * self.cell) ** 2
-        ix = np.floor((points[:, 0] - self.x0) / self.cell).astype(int)[:, None] + dx[disc][None, :]
-        iy = np.floor((points[:, 1] - self.y0) / self.cell).astype(int)[:, None] + dy[disc][None, :]
-        ok = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        self._mark_hits(points)
+        r = math.ceil(self.inflate / self.cell) + 1
+        dx, dy = (d.ravel() for d in np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1)))
+        ix = np.floor((points[:, 0] - self.x0) / self.cell).astype(int)[:, None] + dx[None, :]
+        iy = np.floor((points[:, 1] - self.y0) / self.cell).astype(int)[:, None] + dy[None, :]
+        cx = (ix + 0.5) * self.cell + self.x0 - points[:, 0:1]
+        cy = (iy + 0.5) * self.cell + self.y0 - points[:, 1:2]
+        ok = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny) & (cx * cx + cy * cy <= self.inflate**2)
         self.blocked[iy[ok] * self.nx + ix[ok]] = True
 
     def distances(self, goals: np.ndarray, here: int, margin_m: float = 3.0) -> np.ndarray:
@@ -121,7 +167,7 @@ class _Grid:
         dist = np.full(n, np.inf)
         if len(goals) == 0:
             return dist
-        m = math.ceil(margin_m / self.cell)
+        m = self.nx + self.ny if math.isinf(margin_m) else math.ceil(margin_m / self.cell)
         cols = np.append(goals % self.nx, here % self.nx)
         rows = np.append(goals // self.nx, here // self.nx)
         x0, x1 = max(0, cols.min() - m), min(self.nx, cols.max() + m + 1)
@@ -201,6 +247,11 @@ class SoftmaxMoney:
         self._planned_k = 0
         self._explore_point: np.ndarray | None = None
         self._spin_left_rad = 0.0
+        self._escape_point: np.ndarray | None = None  # straight out of a wall's inflation, onto the way
+        self._aside: set[str] = set()  # targets with no way known (or none found) since the last explore leg
+        self._ban_rounds = 0
+        self._read_at_choice = 0
+        self._anchor: tuple[float, float, int] = (0.0, 0.0, 0)  # where (and when) going last moved 0.1 m
 
     # --- the grid ------------------------------------------------------------------------------------
     def _ensure_grid(self, obs: Observation) -> _Grid:
@@ -224,6 +275,7 @@ class SoftmaxMoney:
                 if v.id not in self._detected:
                     a = th + v.bearing_rad
                     self._detected[v.id] = (x + v.range_m * math.cos(a), y + v.range_m * math.sin(a))
+        self._aside -= {v.id for v in obs.visible}  # seen again: worth another try
         if obs.obstacle_map is None and len(obs.depth_m):
             hit = obs.depth_m < self._depth_max - 1e-6
             if hit.any():
@@ -262,7 +314,7 @@ class SoftmaxMoney:
         todo = [
             (tid, x, y, len(obs.revealed.get(tid, ())))
             for tid, (x, y) in sorted(self._detected.items())
-            if tid not in obs.classified
+            if tid not in obs.classified and tid not in self._aside
         ]
         if not todo:
             return
@@ -272,8 +324,10 @@ class SoftmaxMoney:
         read = len(obs.revealed.get(tid, ()))
         self._goal = (tid, read + k, k)
         self.choices_made.append((obs.k, tid, k))
-        self._dist, self._facing, self._banned = None, 0, set()
-        self._explore_point = None
+        self._dist, self._facing, self._banned, self._ban_rounds = None, 0, set(), 0
+        self._explore_point = self._escape_point = None
+        self._read_at_choice = read
+        self._anchor = (*obs.pose[:2], obs.k)
 
     def _label(self, revealed: tuple[str, ...]) -> str:
         compiled = self._model.compiled
@@ -293,26 +347,50 @@ class SoftmaxMoney:
         grid = self._ensure_grid(obs)
         tx, ty = self._detected[tid]
         x, y, _ = obs.pose
+        pos = np.array([x, y])
         here = grid.cell_of(x, y)
-        if self._dist is None or not math.isfinite(self._dist[here]):
-            self._plan_to_target(grid, tx, ty, here, obs)
-        assert self._dist is not None
-        if self._dist[here] == 0.0:
+        if math.hypot(x - self._anchor[0], y - self._anchor[1]) > 0.1:
+            self._anchor = (x, y, obs.k)
+        elif obs.k - self._anchor[2] > STALL_STEPS:  # driving and not moving: pressed against something
+            return self._set_aside(obs, tid)
+        if self._escape_point is not None:
+            if grid.blocked[here] and math.dist(self._escape_point, pos) > 0.1:
+                return self._steer_to(obs, self._escape_point, "go")
+            self._escape_point = None
+        replan = self._dist is None or not math.isfinite(self._dist[here])
+        if not replan and self._dist[here] == 0.0:
             self._facing += 1
+            self._anchor = (x, y, obs.k)  # standing here is the plan
             if self._facing > 30:  # 3 s here and still not in S_I (unseen wall between): try other cells
+                self._ban_rounds += 1
+                if self._ban_rounds > BAN_ROUNDS:  # nowhere it is seen from (a false alarm, or walled off)
+                    return self._set_aside(obs, tid)
                 self._banned |= set(np.flatnonzero(np.hypot(*(grid.centres - (x, y)).T) <= 0.5).tolist())
                 self._dist, self._facing = None, 0
             return self._steer_to(obs, np.array([tx, ty]), "face")  # at the goal: turn it into S_I
         self._facing = 0
-        point, blocked = grid.waypoint(here, self._dist)
-        if blocked and obs.k - self._planned_k >= 3:  # a wall seen since: plan again (at most every 0.3 s)
-            self._plan_to_target(grid, tx, ty, here, obs)
+        if not replan:
+            point, blocked = grid.waypoint(here, self._dist)
+            replan = blocked and obs.k - self._planned_k >= 3  # a wall seen since (at most every 0.3 s)
+        if replan:
+            self._plan_to_target(grid, tx, ty, here, pos, obs)
+            assert self._dist is not None
+            if not math.isfinite(self._dist[here]):
+                self._escape_point = self._escape(grid, pos, self._dist)
+                if self._escape_point is None:  # no known way there from anywhere it can drive to
+                    return self._set_aside(obs, tid)
+                return self._steer_to(obs, self._escape_point, "go")
+            if self._dist[here] == 0.0:
+                return self._steer_to(obs, np.array([tx, ty]), "face")
             point, _ = grid.waypoint(here, self._dist)
-        if point is None:  # no known way there: head straight for it (the depth rays will tell)
-            point = np.array([tx, ty])
+        assert point is not None
         return self._steer_to(obs, point, "go")
 
-    def _plan_to_target(self, grid: _Grid, tx: float, ty: float, here: int, obs: Observation) -> None:
+    def _plan_to_target(
+        self, grid: _Grid, tx: float, ty: float, here: int, pos: np.ndarray, obs: Observation
+    ) -> None:
+        """Distances to the cells within `reach_m` of the target with line of sight, searched near first
+        and over the whole grid if nothing near the agent reaches them (a way round a long wall)."""
         r = math.ceil(self.p.reach_m / grid.cell) + 1
         ix, iy = int((tx - grid.x0) / grid.cell), int((ty - grid.y0) / grid.cell)
         box = grid._flat[max(0, iy - r) : iy + r + 1, max(0, ix - r) : ix + r + 1].ravel()
@@ -324,6 +402,49 @@ class SoftmaxMoney:
             )
             near = near[sight]
         self._dist, self._planned_k = grid.distances(near, here), obs.k
+        around = np.hypot(*(grid.centres - pos).T) <= ESCAPE_M
+        if not np.isfinite(self._dist[around]).any():
+            self._dist = grid.distances(near, here, margin_m=math.inf)
+
+    def _escape(self, grid: _Grid, pos: np.ndarray, cost: np.ndarray | None) -> np.ndarray | None:
+        """Where to leave a wall's inflation for (its centre is nearer a wall than the grid's margin, so
+        its own cell connects to nothing): the cell clear of the inflation, within `ESCAPE_M`, that
+        minimises the straight drive there plus `cost` from there (the way on; None: any), among those
+        the body itself reaches in a straight line without touching anything hit (`_Grid.line_clear`,
+        at the body's radius less 5 cm: it is touching the wall it leaves). None if there is none.
+
+        Why a straight escape checked against what was hit, not the nearest reachable cell: the
+        nearest cell from which a way is known can lie across the wall; the agent used to head for it,
+        or straight for the target when none was near, and stayed pressed there (79-97 % of 200 s in
+        contact on webots-b and lab-3, issue 19). The grid cannot say which cells the body reaches from
+        inside its inflation; the raster of hit points can."""
+        gap = np.hypot(*(grid.centres - pos).T)
+        ok = (gap <= ESCAPE_M) & ~grid.blocked
+        if cost is not None:
+            ok &= np.isfinite(cost)
+        cells = np.flatnonzero(ok)
+        if len(cells) == 0:
+            return None
+        score = gap[cells] + (0.0 if cost is None else cost[cells])
+        clearance = self._task.agent.radius_m - 0.05
+        for cell in cells[np.argsort(score, kind="stable")][:ESCAPE_TRIES]:
+            if grid.line_clear(pos, grid.centres[cell], clearance):
+                return grid.centres[cell]
+        return None
+
+    def _set_aside(self, obs: Observation, tid: str) -> Action:
+        """Give up the current target for now: it is not chosen again before the next explore leg ends
+        or it is in view again. A choice given up before any feature was read left no trace in the log,
+        so it leaves `choices_made` too."""
+        self._aside.add(tid)
+        if (
+            self.choices_made
+            and self.choices_made[-1][1] == tid
+            and len(obs.revealed.get(tid, ())) == self._read_at_choice
+        ):
+            self.choices_made.pop()
+        self._goal, self._dist, self._escape_point = None, None, None
+        return Action(0.0, 0.0, mode="give-up")
 
     def _explore(self, obs: Observation) -> Action:
         grid = self._ensure_grid(obs)
@@ -335,11 +456,12 @@ class SoftmaxMoney:
         if self._explore_point is None or math.hypot(*(self._explore_point - (x, y))) < 0.3:
             if self._explore_point is not None:
                 self._spin_left_rad = 2 * math.pi
+                self._aside.clear()  # new ground seen: try again what had no way
             # A random reachable cell within 6 m: far enough to see new ground, near enough to plan cheaply.
             field = grid.distances(np.array([here]), here, margin_m=6.0)
             reachable = np.flatnonzero((field <= 6.0) & (field > 1.0) & ~grid.blocked)
             if len(reachable) == 0:  # inside the inflation of a wall (pressed against it): get out first
-                return self._escape(obs, grid)
+                return self._leave_wall(obs, grid)
             self._explore_point = grid.centres[int(self.rng.choice(reachable))]
             self._dist = None
         goal = np.array([grid.cell_of(*self._explore_point)])
@@ -354,14 +476,18 @@ class SoftmaxMoney:
             return Action(0.0, self._w_max, mode="explore")
         return self._steer_to(obs, point, "explore")
 
-    def _escape(self, obs: Observation, grid: _Grid) -> Action:
-        """Head for the nearest cell clear of every wall's inflation. The body itself is in free space, only
-        its centre is nearer a wall than the inflation, so moving away from that wall is always possible.
-        (It used to leave along the longest depth ray, which runs along the wall it touches, or into the
-        corner it is in: pinned there for 577 of 600 s, issue 19.)"""
+    def _leave_wall(self, obs: Observation, grid: _Grid) -> Action:
+        """Head for the nearest cell clear of every wall's inflation that the body reaches straight
+        (`_escape`), else for the nearest clear cell. The body itself is in free space, only its centre
+        is nearer a wall than the inflation, so moving away from that wall is always possible. (It used
+        to leave along the longest depth ray, which runs along the wall it touches, or into the corner
+        it is in: pinned there for 577 of 600 s, issue 19.)"""
         x, y, _ = obs.pose
-        clear = np.flatnonzero(~grid.blocked)
-        if len(clear) == 0:
-            return Action(0.0, self._w_max, mode="explore")
-        gap = np.hypot(*(grid.centres[clear] - (x, y)).T)
-        return self._steer_to(obs, grid.centres[clear[int(np.argmin(gap))]], "explore")
+        point = self._escape(grid, np.array([x, y]), None)
+        if point is None:
+            clear = np.flatnonzero(~grid.blocked)
+            if len(clear) == 0:
+                return Action(0.0, self._w_max, mode="explore")
+            gap = np.hypot(*(grid.centres[clear] - (x, y)).T)
+            point = grid.centres[clear[int(np.argmin(gap))]]
+        return self._steer_to(obs, point, "explore")

@@ -35,17 +35,6 @@ STEPS = 2000
 # The stuck detector's exceptions, each with its reason:
 NOT_AGENTS = {"script"}  # the blind benchmark driver: an open-loop script that never reads what it sees
 IDLE_BY_DESIGN = {"prm", "cells"}  # the paper's planners turn in place with nothing to plan
-# Known, not fixed yet (issue 19): softmax-money going to a target with no known way while its centre is
-# inside a wall's inflation heads for the nearest reachable cell, across the wall, and stays pressed
-# there. Only these episodes are excused; any other stuck one fails.
-KNOWN_STUCK = {
-    ("softmax-money", "lab-3", "time"),
-    ("softmax-money", "lab-3", "money"),
-    ("softmax-money", "lab-3", "time+money+fog"),
-    ("softmax-money", "webots-b-13", "none"),
-    ("softmax-money", "webots-b-15", "none"),
-    ("softmax-money", "webots-b-7", "time"),
-}
 # Generated worlds, one condition each, 150 s apiece (all strategies: about half the shipped sweep).
 GENERATED = list(zip(PILLAR_WORLDS, ["none", "money", "fog"], strict=True))
 GENERATED_STEPS = 1500
@@ -148,8 +137,7 @@ def test_conformance(process):
             max_steps=STEPS,
         )
         assert rows == [dumps(r) for r in log.rows], f"{process.name} on {scenario_id}/{condition} differs"
-        if (process.name, scenario_id, condition) not in KNOWN_STUCK:
-            stuck += [f"{scenario_id}/{condition}: {p}" for p in stuck_problems(process.name, log.rows)]
+        stuck += [f"{scenario_id}/{condition}: {p}" for p in stuck_problems(process.name, log.rows)]
     assert not stuck, f"{process.name} got stuck:\n" + "\n".join(stuck)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from sim.episode import Episode
@@ -61,3 +62,56 @@ def test_it_gets_off_a_wall_it_starts_pressed_against(start):
     assert first_free <= 40  # 4 s: turn away, drive off
     assert sum(row["contact"] for row in steps) <= 45
     assert max(math.dist(row["pose"][:2], start[:2]) for row in steps) > 1.5
+
+
+# The episodes the conformance test excused until issue 19 was closed (its seeds: 11 + the condition's
+# index in its list). Going to a target — a false alarm next to a wall in lab-3, a target behind a long
+# wall on webots-b — it was pinned against the wall on 79-97 % of 200 s.
+PINNED = [
+    ("lab-3", "time", 12),
+    ("lab-3", "money", 13),
+    ("lab-3", "time+money+fog", 15),
+    ("webots-b-13", "none", 11),
+    ("webots-b-15", "none", 11),
+    ("webots-b-7", "time", 12),
+]
+
+
+@pytest.mark.parametrize(("scenario", "condition", "seed"), PINNED, ids=[f"{s}-{c}" for s, c, _ in PINNED])
+def test_going_to_a_target_it_does_not_stay_pressed_against_a_wall(scenario, condition, seed):
+    from tests.strategies.stuck import stuck_report
+
+    log = MemoryLog()
+    run_episode(
+        Episode(load_scenario(scenario), condition, seed),
+        make_strategy("softmax-money"),
+        log=log,
+        max_steps=2000,
+    )
+    assert stuck_report(log.rows).problems() == []
+
+
+def test_the_grid_blocks_exactly_the_cells_within_the_inflation_of_a_point():
+    """It used to block every cell within inflation + half a cell of the point's cell centre (lab-3's
+    0.78 m passage closed to a 0.3 m robot)."""
+    from strategies.softmax_money import _Grid
+
+    grid = _Grid(0.0, 0.0, 4.0, 4.0, 0.2, 0.25)
+    point = np.array([[2.03, 1.97]])
+    grid.block_points(point)
+    near = np.hypot(*(grid.centres - point[0]).T) <= 0.25
+    assert np.array_equal(grid.blocked, near) and near.sum() == 4
+
+
+def test_a_straight_escape_must_not_cross_what_was_hit():
+    """Pressed against a wall (its centre one radius off it), the body may leave away from the wall but
+    not through it."""
+    from strategies.softmax_money import _Grid
+
+    grid = _Grid(0.0, 0.0, 4.0, 4.0, 0.2, 0.3)
+    wall = np.column_stack([np.full(81, 2.0), np.linspace(0.0, 4.0, 81)])  # x = 2 m, seen by the rays
+    grid.block_points(wall)
+    here = np.array([1.8, 2.0])  # touching the wall (radius 0.2 m)
+    assert grid.line_clear(here, np.array([1.0, 2.3]), 0.15)
+    assert not grid.line_clear(here, np.array([2.6, 2.0]), 0.15)
+    assert not grid.line_clear(here, np.array([1.0, 2.0]), 0.25)  # the body is already nearer than that
