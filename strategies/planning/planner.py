@@ -198,6 +198,7 @@ class RoadmapPlanner:
         self._front_gap_m = math.inf
         self.grid_: OccupancyGrid | None = None  # online map (and frontiers), made at the first observation
         self._free: rm.FreeSpace | None = None
+        self._grid_free: rm.GridFreeSpace | None = None  # the online map's free space, built incrementally
         self._roadmap: rm.Roadmap | None = None
         self._map_dirty = True
         self.targets_: dict[str, tuple[float, float]] = {}  # detected target → position (pose frame)
@@ -302,15 +303,16 @@ class RoadmapPlanner:
         if self._task.known_map and self._free is not None:
             return self._free
         g = self.grid_
-        half = 0.5 * g.n * g.cell_m
-        return rm.free_space_from_grid(
-            g.states(),
-            cell_m=g.cell_m,
-            corner_m=(g.origin_m[0] - half, g.origin_m[1] - half),
-            occupied=OCCUPIED,
-            unknown=UNKNOWN,
-            clearance_m=self._clearance_m,
-        )
+        if self._grid_free is None:  # made once: it carries the last build over to the next re-plan
+            half = 0.5 * g.n * g.cell_m
+            self._grid_free = rm.GridFreeSpace(
+                cell_m=g.cell_m,
+                corner_m=(g.origin_m[0] - half, g.origin_m[1] - half),
+                occupied=OCCUPIED,
+                unknown=UNKNOWN,
+                clearance_m=self._clearance_m,
+            )
+        return self._grid_free.build(g.states())
 
     # planning -------------------------------------------------------------------------------------
     def _current(self, obs: Observation) -> PlanStep | None:

@@ -136,31 +136,72 @@ def free_space_from_grid(
     """The free space of an occupancy grid built online (rows along y; `corner_m` = the (x, y) of cell
     (0, 0)'s lower-left corner). Occupied cells are obstacles; unknown cells are taken as free (optimistic:
     a path through them is re-planned once the rays see what is there), within the box around the known
-    cells grown by the clearance."""
-    _check_clearance(clearance_m)
-    states = np.asarray(states)
-    known = np.argwhere(states != unknown)
-    if len(known) == 0:
-        raise ValueError("the occupancy grid has no known cell yet: nothing to plan on")
-    x0, y0 = corner_m
-    (i_lo, j_lo), (i_hi, j_hi) = known.min(axis=0), known.max(axis=0) + 1
-    bounds = box(
-        x0 + j_lo * cell_m - clearance_m,
-        y0 + i_lo * cell_m - clearance_m,
-        x0 + j_hi * cell_m + clearance_m,
-        y0 + i_hi * cell_m + clearance_m,
-    )
-    # Runs of occupied cells along each row become one box each: far fewer shapes to merge. The runs are
-    # found and the boxes made in whole arrays: one Python-level box per run cost ~0.7 s a re-plan on a
-    # 20 m map, half of prm-explore's time (issue 19); the boxes are the same, in the same order.
-    occ = np.zeros((states.shape[0], states.shape[1] + 2), dtype=bool)
-    occ[:, 1:-1] = states == occupied
-    rows, cols = np.nonzero(occ[:, 1:] != occ[:, :-1])  # row-major: each run's start, then its end
-    rows, a, b = rows[::2], cols[::2], cols[1::2]
-    boxes = shapely.box(x0 + a * cell_m, y0 + rows * cell_m, x0 + b * cell_m, y0 + (rows + 1) * cell_m)
-    obstacles = shapely.union_all(boxes) if len(boxes) else Polygon()
-    region = bounds.difference(_grow(obstacles, clearance_m)) if len(boxes) else bounds
-    return FreeSpace(region, obstacles, float(clearance_m))
+    cells grown by the clearance. (`GridFreeSpace` makes the same free space again and again as a map
+    grows, for less.)"""
+    return GridFreeSpace(
+        cell_m=cell_m, corner_m=corner_m, occupied=occupied, unknown=unknown, clearance_m=clearance_m
+    ).build(states)
+
+
+class GridFreeSpace:
+    """`free_space_from_grid` for one growing map, re-made at each re-plan for a fraction of the cost.
+
+    An online occupancy grid only gains occupied cells (a cell once hit stays occupied: `_scan`), so the
+    obstacles of a build are those of the last one plus the cells occupied since: the union is made of
+    the last union and the new cells' boxes, not of every box again (that union was ~14 of the 23 ms a
+    build took on a 20 m map, the largest cost of prm-explore's re-plans, issue 19). An unchanged grid
+    gives the last `FreeSpace` back. A grid that lost an occupied cell (a hand-made one) is built afresh.
+    The result covers the same points as a fresh build (its vertices may differ: collinear ones are not
+    merged across builds); tests/strategies/planning/test_roadmap.py checks both.
+    """
+
+    def __init__(
+        self, *, cell_m: float, corner_m: tuple[float, float], occupied: int, unknown: int, clearance_m: float
+    ) -> None:
+        _check_clearance(clearance_m)
+        self.cell_m, self.corner_m = float(cell_m), (float(corner_m[0]), float(corner_m[1]))
+        self.occupied, self.unknown, self.clearance_m = occupied, unknown, float(clearance_m)
+        self._occ: np.ndarray | None = None  # the occupied cells of the last build
+        self._obstacles: BaseGeometry | None = None
+        self._last: tuple[tuple[int, int, int, int], FreeSpace] | None = None  # (known cells' box, result)
+
+    def _boxes(self, mask: np.ndarray) -> np.ndarray:
+        """Runs of cells along each row become one box each: far fewer shapes to merge. The runs are found
+        and the boxes made in whole arrays (one Python-level box per run cost ~0.7 s a re-plan)."""
+        x0, y0 = self.corner_m
+        c = self.cell_m
+        occ = np.zeros((mask.shape[0], mask.shape[1] + 2), dtype=bool)
+        occ[:, 1:-1] = mask
+        rows, cols = np.nonzero(occ[:, 1:] != occ[:, :-1])  # row-major: each run's start, then its end
+        rows, a, b = rows[::2], cols[::2], cols[1::2]
+        return shapely.box(x0 + a * c, y0 + rows * c, x0 + b * c, y0 + (rows + 1) * c)
+
+    def build(self, states: np.ndarray) -> FreeSpace:
+        states = np.asarray(states)
+        known = np.argwhere(states != self.unknown)
+        if len(known) == 0:
+            raise ValueError("the occupancy grid has no known cell yet: nothing to plan on")
+        (i_lo, j_lo), (i_hi, j_hi) = known.min(axis=0), known.max(axis=0) + 1
+        extent = (int(i_lo), int(j_lo), int(i_hi), int(j_hi))
+        occ = states == self.occupied
+        grown = self._occ is not None and self._occ.shape == occ.shape and not (self._occ & ~occ).any()
+        if grown and self._last is not None and self._last[0] == extent and np.array_equal(occ, self._occ):
+            return self._last[1]
+        if grown:
+            new = self._boxes(occ & ~self._occ)
+            obstacles = (
+                shapely.union_all(np.concatenate(([self._obstacles], new))) if len(new) else self._obstacles
+            )
+        else:
+            boxes = self._boxes(occ)
+            obstacles = shapely.union_all(boxes) if len(boxes) else Polygon()
+        x0, y0 = self.corner_m
+        c, r = self.cell_m, self.clearance_m
+        bounds = box(x0 + j_lo * c - r, y0 + i_lo * c - r, x0 + j_hi * c + r, y0 + i_hi * c + r)
+        region = bounds.difference(_grow(obstacles, r)) if not obstacles.is_empty else bounds
+        free = FreeSpace(region, obstacles, r)
+        self._occ, self._obstacles, self._last = occ, obstacles, (extent, free)
+        return free
 
 
 @dataclass(frozen=True, eq=False)
@@ -277,7 +318,11 @@ def build_prm(free: FreeSpace, *, n_samples: int, k: int, rng: np.random.Generat
     near = np.asarray(near).reshape(len(nodes), kk)
     i = np.repeat(np.arange(len(nodes)), kk - 1)
     j = near[:, 1:].ravel()
-    pairs = np.unique(np.sort(np.stack((i, j), axis=1), axis=1), axis=0)
+    # The distinct pairs (lo, hi) in lexicographic order, as one integer key each (np.unique on rows sorts
+    # a structured view: ~4 ms of a 9 ms build for 500 samples).
+    n = len(nodes)
+    keys = np.unique(np.minimum(i, j).astype(np.int64) * n + np.maximum(i, j))
+    pairs = np.stack((keys // n, keys % n), axis=1)
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
     ok = free.segments_free(nodes[pairs[:, 0]], nodes[pairs[:, 1]])
     pairs = pairs[ok]

@@ -209,3 +209,30 @@ def test_with_no_frontier_left_the_explorer_searches_only_every_explore_replan_s
     after = len(calls) - first_none
     idle = sum(r["mode"] in ("plan-explore", "plan-wander") for r in steps)
     assert after <= idle / PlannerParams().explore_replan_steps + 5
+
+
+def test_the_explorers_incremental_free_space_plans_as_a_fresh_one_does(monkeypatch):
+    """prm-explore re-plans on `GridFreeSpace`, which carries the last union over (issue 19: its wall time).
+    With every build made afresh instead, the episode must be the same, row for row."""
+    from strategies.planning import roadmap as rm
+    from tests.strategies.stuck import PILLAR_WORLDS, pillar_scenario
+
+    scenario = pillar_scenario(PILLAR_WORLDS[0])
+    builds = []
+    build = rm.GridFreeSpace.build
+
+    def counted(self, states):
+        builds.append(self._last is not None)
+        return build(self, states)
+
+    monkeypatch.setattr(rm.GridFreeSpace, "build", counted)
+    _, incremental = _run("prm-explore", scenario, "none", known_map=False, steps=1500)
+    assert sum(builds) >= 5  # it did carry builds over
+
+    def fresh(self, states):
+        self._occ = self._obstacles = self._last = None
+        return build(self, states)
+
+    monkeypatch.setattr(rm.GridFreeSpace, "build", fresh)
+    _, fresh_steps = _run("prm-explore", scenario, "none", known_map=False, steps=1500)
+    assert incremental == fresh_steps

@@ -218,3 +218,51 @@ def test_the_grid_free_space_is_the_union_of_its_occupied_row_runs(seed):
         states, cell_m=cell, corner_m=(x0, y0), occupied=2, unknown=0, clearance_m=0.2
     )
     assert free.obstacles.equals_exact(shapely.union_all(runs), 0.0)
+
+
+def _fresh(states: np.ndarray, **kwargs) -> rm.FreeSpace:
+    return rm.free_space_from_grid(states, **kwargs)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_a_growing_grid_gives_the_free_space_a_fresh_build_gives(seed):
+    """`GridFreeSpace` carries the last union over (issue 19: the union of every box again was the largest
+    cost of prm-explore's re-plans): as the known and occupied cells grow, each build covers the same
+    points as a fresh one, an unchanged grid gives the last result back, and a grid that lost an occupied
+    cell is built afresh."""
+    rng = np.random.default_rng(seed)
+    kwargs = dict(cell_m=0.1, corner_m=(-2.0, 1.5), occupied=2, unknown=0, clearance_m=0.2)
+    builder = rm.GridFreeSpace(**kwargs)
+    states = np.zeros((40, 60), dtype=np.int8)
+    states[18:22, 28:32] = 1
+    for _ in range(6):
+        i, j = rng.integers(4, 36), rng.integers(4, 56)  # a scan: a patch seen, some of it hit
+        patch = states[i - 4 : i + 4, j - 4 : j + 4]
+        seen = rng.choice([1, 2], size=patch.shape, p=[0.7, 0.3]).astype(np.int8)
+        patch[:] = np.maximum(patch, seen)  # occupied stays occupied, as in the online grid
+        built, fresh = builder.build(states.copy()), _fresh(states, **kwargs)
+        assert built.region.symmetric_difference(fresh.region).area < 1e-9
+        assert built.obstacles.equals(fresh.obstacles)
+        xy = rng.uniform((-2.0, 1.5), (4.0, 5.5), size=(500, 2))
+        assert np.array_equal(built.contains(xy), fresh.contains(xy))
+        assert builder.build(states.copy()) is built
+    states[states == 2] = 1  # every occupied cell freed (a hand-made grid)
+    states[0, 0] = 2
+    assert builder.build(states).obstacles.equals(_fresh(states, **kwargs).obstacles)
+
+
+def test_the_prm_joins_each_sample_pair_once_in_order():
+    """The pairs are made distinct through one integer key each: the same pairs, in the same order, as the
+    row-wise np.unique it replaced."""
+    free = rm.free_space_from_polygons(
+        [[(0, 0), (8, 0), (8, 6), (0, 6)], [(3, 2), (5, 2), (5, 4), (3, 4)]], 0.3
+    )
+    prm = rm.build_prm(free, n_samples=300, k=10, rng=np.random.default_rng(3))
+    from scipy.spatial import cKDTree
+
+    _, near = cKDTree(prm.nodes_m).query(prm.nodes_m, k=11)
+    i, j = np.repeat(np.arange(len(prm.nodes_m)), 10), near[:, 1:].ravel()
+    pairs = np.unique(np.sort(np.stack((i, j), axis=1), axis=1), axis=0)
+    pairs = pairs[free.segments_free(prm.nodes_m[pairs[:, 0]], prm.nodes_m[pairs[:, 1]])]
+    assert np.array_equal(prm.edges, pairs)
