@@ -191,17 +191,25 @@ class _Grid:
         dist[window.ravel()] = dijkstra(graph, indices=starts, min_only=True)
         return dist
 
-    def waypoint(self, here: int, dist: np.ndarray, lookahead: int = 4) -> tuple[np.ndarray | None, bool]:
+    def waypoint(
+        self, here: int, dist: np.ndarray, pos: np.ndarray, radius_m: float, lookahead: int = 4
+    ) -> tuple[np.ndarray | None, bool]:
         """A point a few cells down the distance field from `here` (None if `here` cannot reach a goal),
-        and whether the way ahead now crosses a cell blocked since the field was computed."""
+        and whether the way ahead now crosses a cell blocked since the field was computed. The point is
+        the farthest of those cells the body (`radius_m`, at `pos`) reaches in a straight line without
+        touching anything hit (`line_clear`), else the next cell: steering at a point four cells on cuts
+        the path's corners, and with the inflation exact (0.1 m beyond the body) a cut corner is a
+        collision."""
         if not math.isfinite(dist[here]):  # inside an obstacle's inflation: back out to a reachable cell
             finite = np.flatnonzero(np.isfinite(dist))
             if len(finite) == 0:
                 return None, True
             gap = np.hypot(*(self.centres[finite] - self.centres[here]).T)
             return (self.centres[finite[int(np.argmin(gap))]] if gap.min() <= 1.0 else None), True
-        cell = here
+        cells = [here]
+        blocked = False
         for _ in range(lookahead):
+            cell = cells[-1]
             iy, ix = divmod(cell, self.nx)
             best = cell
             for dx, dy in _NEIGHBOURS:
@@ -211,9 +219,13 @@ class _Grid:
             if best == cell:
                 break
             if self.blocked[best]:
-                return self.centres[cell], True
-            cell = best
-        return self.centres[cell], False
+                blocked = True
+                break
+            cells.append(best)
+        for cell in cells[:1:-1]:  # the farthest first; the next cell is the fallback
+            if self.line_clear(pos, self.centres[cell], radius_m):
+                return self.centres[cell], blocked
+        return self.centres[cells[min(1, len(cells) - 1)]], blocked
 
 
 class SoftmaxMoney:
@@ -235,6 +247,7 @@ class SoftmaxMoney:
         self._classes = task.model.class_variable.values
         self._v_max = self.p.speed_frac * task.agent.max_speed_mps
         self._w_max = task.agent.max_turn_rate_radps
+        self._follow_m = task.agent.radius_m + 0.02  # the clearance a straight drive to a waypoint must keep
         self._angles = np.asarray(task.depth_angles_rad)
         self._depth_max = task.passive.radius_m
         self._grid: _Grid | None = None
@@ -370,7 +383,7 @@ class SoftmaxMoney:
             return self._steer_to(obs, np.array([tx, ty]), "face")  # at the goal: turn it into S_I
         self._facing = 0
         if not replan:
-            point, blocked = grid.waypoint(here, self._dist)
+            point, blocked = grid.waypoint(here, self._dist, pos, self._follow_m)
             replan = blocked and obs.k - self._planned_k >= 3  # a wall seen since (at most every 0.3 s)
         if replan:
             self._plan_to_target(grid, tx, ty, here, pos, obs)
@@ -382,7 +395,7 @@ class SoftmaxMoney:
                 return self._steer_to(obs, self._escape_point, "go")
             if self._dist[here] == 0.0:
                 return self._steer_to(obs, np.array([tx, ty]), "face")
-            point, _ = grid.waypoint(here, self._dist)
+            point, _ = grid.waypoint(here, self._dist, pos, self._follow_m)
         assert point is not None
         return self._steer_to(obs, point, "go")
 
@@ -449,6 +462,7 @@ class SoftmaxMoney:
     def _explore(self, obs: Observation) -> Action:
         grid = self._ensure_grid(obs)
         x, y, _ = obs.pose
+        pos = np.array([x, y])
         here = grid.cell_of(x, y)
         if self._spin_left_rad > 0:
             self._spin_left_rad -= self._w_max * self._task.dt_s
@@ -467,10 +481,10 @@ class SoftmaxMoney:
         goal = np.array([grid.cell_of(*self._explore_point)])
         if self._dist is None or not math.isfinite(self._dist[here]):
             self._dist, self._planned_k = grid.distances(goal, here), obs.k
-        point, blocked = grid.waypoint(here, self._dist)
+        point, blocked = grid.waypoint(here, self._dist, pos, self._follow_m)
         if blocked and obs.k - self._planned_k >= 3:
             self._dist, self._planned_k = grid.distances(goal, here), obs.k
-            point, _ = grid.waypoint(here, self._dist)
+            point, _ = grid.waypoint(here, self._dist, pos, self._follow_m)
         if point is None or not math.isfinite(self._dist[here]):
             self._explore_point = None
             return Action(0.0, self._w_max, mode="explore")
