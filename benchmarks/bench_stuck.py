@@ -5,6 +5,18 @@ Per episode: time in contact [s], collisions, the longest stretch without progre
 and classified, and wall time [s]. Prints one row per episode and a median per strategy.
 
     python -m benchmarks.bench_stuck --seeds 3 --jobs 2 --out benchmarks/results/bench_stuck.json
+
+Wall time side by side (issue 19: prm-explore within 3× the others' wall time per episode): `--warmup`
+runs every strategy once for 30 s in each worker before anything is timed (numba kernels loaded, OR-Tools
+and shapely imported: a first episode pays ~1 s for them), the episodes are interleaved strategy by
+strategy, and `--ratio-to S` prints each strategy's median wall time as a multiple of S's.
+
+    python -m benchmarks.bench_stuck --strategies prm-explore,frontier,wall-follow,adaptive-switch \
+        --worlds pillars-s4-2x3-p8,pillars-s5-2x3-p8,pillars-s6-2x3-p8 --conditions none --seeds 3 \
+        --warmup --ratio-to prm-explore --out benchmarks/results/bench_stuck_walltime.json
+
+`pillars-s4..s6` (15 targets, 8 pillars on the default 2 × 3 rooms) are the worlds prm-explore's long
+runs were found on; the conformance worlds are `tests.strategies.stuck.PILLAR_WORLDS`.
 """
 
 from __future__ import annotations
@@ -24,16 +36,29 @@ from tests.strategies.stuck import (
     CONTACT_SHARE_MAX,
     NO_PROGRESS_S,
     PILLAR_WORLDS,
+    PillarWorld,
     pillar_scenario,
     stuck_report,
 )
 
+# Chosen before any run (issue 19), larger than the conformance worlds: 15 targets and 8 pillars.
+LARGE_WORLDS = tuple(
+    PillarWorld(seed=s, targets=15, rows=2, cols=3, width_m=20.0, height_m=20.0, pillars=8) for s in (4, 5, 6)
+)
+
 
 def _scenario(name: str):
-    for w in PILLAR_WORLDS:
+    for w in (*PILLAR_WORLDS, *LARGE_WORLDS):
         if w.id == name:
             return pillar_scenario(w)
     return load_scenario(name)
+
+
+def _warm_up(strategies: list[str]) -> None:
+    """Each strategy once for 30 s, untimed: a worker's initializer (`--warmup`)."""
+    sc = pillar_scenario(PILLAR_WORLDS[0])
+    for strategy in strategies:
+        run_episode(Episode(sc, "none", 0), make_strategy(strategy), log=MemoryLog(), max_steps=300)
 
 
 def one(job: tuple[str, str, str, int, float]) -> dict:
@@ -74,16 +99,19 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--horizon", type=float, default=600.0, help="seconds per episode (default 600)")
     ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--warmup", action="store_true", help="run each strategy once untimed per worker first")
+    ap.add_argument("--ratio-to", metavar="S", help="print median wall times as multiples of strategy S's")
     ap.add_argument("--out")
     args = ap.parse_args()
-    jobs = [
+    jobs = [  # strategies innermost: machine noise hits them alike
         (s, w, c, seed, args.horizon)
-        for s in args.strategies.split(",")
+        for seed in range(1, args.seeds + 1)
         for w in args.worlds.split(",")
         for c in args.conditions.split(",")
-        for seed in range(1, args.seeds + 1)
+        for s in args.strategies.split(",")
     ]
-    with ProcessPoolExecutor(args.jobs) as pool:
+    warm = (_warm_up, (args.strategies.split(","),)) if args.warmup else (None, ())
+    with ProcessPoolExecutor(args.jobs, initializer=warm[0], initargs=warm[1]) as pool:
         rows = []
         for row in pool.map(one, jobs):
             rows.append(row)
@@ -111,6 +139,15 @@ def main() -> None:
             f"{med['collisions']:10.1f}  {med['no_progress_s']:13.1f}  {med['found']:5.1f}  "
             f"{med['classified']:10.1f}  {med['wall_s']:6.2f}"
         )
+    if args.ratio_to:
+        ref = statistics.median(r["wall_s"] for r in rows if r["strategy"] == args.ratio_to)
+        print(f"\nmedian wall time per episode, and {args.ratio_to}'s as a multiple of it:")
+        for s in dict.fromkeys(r["strategy"] for r in rows):
+            med = statistics.median(r["wall_s"] for r in rows if r["strategy"] == s)
+            sim = statistics.median(r["t_s"] for r in rows if r["strategy"] == s)
+            print(
+                f"  {s:<16} {med:6.2f} s  (simulated {sim:5.1f} s)  {args.ratio_to} / {s}: {ref / med:4.2f}×"
+            )
     if args.out:
         with open(args.out, "w") as f:
             json.dump({"command": vars(args), "episodes": rows}, f, indent=1)
