@@ -448,7 +448,11 @@ class SoftmaxMoney:
     def _set_aside(self, obs: Observation, tid: str) -> Action:
         """Give up the current target for now: it is not chosen again before the next explore leg ends
         or it is in view again. A choice given up before any feature was read left no trace in the log,
-        so it leaves `choices_made` too."""
+        so it leaves `choices_made` too; the fit (`decisions_from_log`) then dates the next choice to the
+        decision point of the one given up, the only approximation a give-up brings into it (none happens
+        on human-study: tests/strategies/fit/test_money.py reads every choice back exactly).
+        Why give up rather than insist: a false alarm (lab-3's, drawn short of a wall) is never seen
+        again, and a target with no known way is reached, if at all, by exploring first."""
         self._aside.add(tid)
         if (
             self.choices_made
