@@ -197,9 +197,9 @@ class _Grid:
         """A point a few cells down the distance field from `here` (None if `here` cannot reach a goal),
         and whether the way ahead now crosses a cell blocked since the field was computed. The point is
         the farthest of those cells the body (`radius_m`, at `pos`) reaches in a straight line without
-        touching anything hit (`line_clear`), else the next cell: steering at a point four cells on cuts
-        the path's corners, and with the inflation exact (0.1 m beyond the body) a cut corner is a
-        collision."""
+        touching anything hit (`line_clear`) with `radius_m` of clearance, else the next cell: steering at
+        a point four cells on cuts the path's corners, and with the inflation exact (0.1 m beyond the
+        body) a cut corner is a collision."""
         if not math.isfinite(dist[here]):  # inside an obstacle's inflation: back out to a reachable cell
             finite = np.flatnonzero(np.isfinite(dist))
             if len(finite) == 0:
@@ -247,7 +247,10 @@ class SoftmaxMoney:
         self._classes = task.model.class_variable.values
         self._v_max = self.p.speed_frac * task.agent.max_speed_mps
         self._w_max = task.agent.max_turn_rate_radps
-        self._follow_m = task.agent.radius_m + 0.02  # the clearance a straight drive to a waypoint must keep
+        # The clearance a straight drive to a waypoint keeps: the inflation's (body radius + 0.1 m). With
+        # 2 cm, the fine raster's 3.5 cm rounding and the arc of a turn taken at speed still grazed wall
+        # ends (human-study under money, 12 seeds: 272 steps in contact, against 21 with the margin).
+        self._follow_m = task.agent.radius_m + 0.1
         self._angles = np.asarray(task.depth_angles_rad)
         self._depth_max = task.passive.radius_m
         self._grid: _Grid | None = None
