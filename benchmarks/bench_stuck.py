@@ -22,6 +22,7 @@ runs were found on; the conformance worlds are `tests.strategies.stuck.PILLAR_WO
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import statistics
 import time
@@ -111,9 +112,16 @@ def main() -> None:
         for s in args.strategies.split(",")
     ]
     warm = (_warm_up, (args.strategies.split(","),)) if args.warmup else (None, ())
-    with ProcessPoolExecutor(args.jobs, initializer=warm[0], initargs=warm[1]) as pool:
+    with contextlib.ExitStack() as stack:
+        if args.jobs == 1:  # in this process: `python -m cProfile -m benchmarks.bench_stuck --jobs 1` sees it
+            if warm[0] is not None:
+                warm[0](*warm[1])
+            results = map(one, jobs)
+        else:
+            pool = stack.enter_context(ProcessPoolExecutor(args.jobs, initializer=warm[0], initargs=warm[1]))
+            results = pool.map(one, jobs)
         rows = []
-        for row in pool.map(one, jobs):
+        for row in results:
             rows.append(row)
             print(
                 f"{row['strategy']:<16} {row['world']:<22} {row['condition']:<6} s{row['seed']} "
