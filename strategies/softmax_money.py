@@ -143,8 +143,8 @@ class _Grid:
     def block_points(self, points: np.ndarray) -> None:
         """Block the cells whose centre lies within the inflation radius of these obstacle points. (It
         used to block every cell whose centre was within inflation + half a cell of the centre of the
-        point's cell: up to 0.45 m for the 0.3 m asked, which closed lab-3's 0.78 m passage to its
-        0.3 m wide robot and pinned it there, issue 19.)"""
+        point's cell: up to inflation + 0.24 m from the point, which closed lab-3's 0.78 m passage to
+        its 0.3 m wide robot and pinned it there, issue 19.)"""
         if len(points) == 0:
             return
         self._mark_hits(points)
