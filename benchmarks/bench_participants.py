@@ -689,7 +689,7 @@ def browser_latency(server: Any, presses: int, hide_view: bool, first_pid: int) 
                 page.goto(f"{server.url}/study/demo?pid=K{first_pid + hunts:02d}")
                 page.wait_for_selector("#agree")
                 page.click("#agree")
-                page.wait_for_selector("#continue")
+                page.wait_for_selector("#agree", state="detached")  # entered: the page shows the next step
                 horizon_s = page.evaluate(WALK_JS)
                 page.reload()
                 page.wait_for_selector("#start-hunt", timeout=30_000)
@@ -897,13 +897,20 @@ def main(argv: list[str] | None = None) -> int:
         "drive": [],
         "keys": [],
     }
-    for w in worker_counts:
-        for n in counts:
-            result["drive"].append(drive_round(n, args.seconds, args.seed, workers=w, profile=args.profile))
+
+    def save() -> None:  # after every round: a later failure loses nothing measured
+        if args.json:
+            args.json.write_text(json.dumps(result, indent=1, default=str) + "\n")
+
+    rounds = [(n, w, False) for w in worker_counts for n in counts]
     if args.nginx:
-        result["drive"].append(
-            drive_round(args.nginx, args.seconds, args.seed, workers=worker_counts[-1], nginx=True)
-        )
+        rounds.append((args.nginx, worker_counts[-1], True))
+    for n, w, nginx in rounds:
+        profiled = args.profile and not nginx
+        one = drive_round(n, args.seconds, args.seed, workers=w, nginx=nginx, profile=profiled)
+        result["drive"].append(one)
+        print(f"[bench] round N={n} W={w}{' nginx' if nginx else ''} done", file=sys.stderr, flush=True)
+        save()
     if args.presses:
         result["keys"] = browser_round(args.presses)
     result["loadavg_end"] = os.getloadavg()
