@@ -19,8 +19,9 @@ The relay connects a participant's viser socket to the port of their worker (`vi
 key messages go down the worker's pipe.
 
 Routing: a participant is given a worker the first time they need one (their viser socket or their hunt's
-start): the live worker with the fewest running hunts, a new one only when every live worker already has
-hunts (so a test or a pilot with one participant starts one process). They keep it while it lives.
+start): the live worker with the fewest running hunts (then the fewest participants), a new one only when
+every live worker already has hunts (so a test or a pilot with one participant starts one process). They
+keep it while it lives.
 
 A worker that dies (killed, out of memory) is seen by its pipe closing: each of its running hunts gets an
 end row `stopped` after its last committed step (its sink commits every second and at the end, so at
@@ -462,12 +463,14 @@ class Hunts:
             return self._local
         if self._closed:
             raise HuntsUnavailable("the server is stopping")
-        load = {id(w): 0 for w in self._live()}
-        for holder in self._where.values():
-            if id(holder) in load:
-                load[id(holder)] += 1
-        live = sorted(self._live(), key=lambda w: (load[id(w)], w.slot))
-        if live and load[id(live[0])] == 0:
+        running = {id(w): 0 for w in self._live()}
+        assigned = dict(running)
+        for participant, holder in self._where.items():
+            if id(holder) in running:
+                assigned[id(holder)] += 1
+                running[id(holder)] += participant in self._running
+        live = sorted(self._live(), key=lambda w: (running[id(w)], assigned[id(w)], w.slot))
+        if live and running[id(live[0])] == 0:
             return live[0]
         empty = [slot for slot, w in enumerate(self._slots) if w is None]
         if empty:
@@ -503,6 +506,10 @@ class Hunts:
                 listener(hud)
             except Exception:
                 log.exception("a HUD listener failed")
+        if hud.get("ended"):
+            with self._lock:
+                if participant_id not in self._running:  # told: nothing of that hunt is kept here
+                    self._last_hud.pop(participant_id, None)
 
     def _done(self, participant_id: str, episode_index: int) -> None:
         with self._lock:
