@@ -37,6 +37,33 @@ def start_serve(data_dir, port, *, lines_expected=2, env=None):
         time.sleep(0.1)
 
 
+def _children(pid: int) -> list[int]:
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        out.append(int(entry))
+            except (OSError, IndexError, ValueError):
+                continue
+    return out
+
+
+def _hunt_workers(pid: int, n: int) -> list[int] | None:
+    """The `n` child processes of `pid` that listen (the hunt workers' viser servers), once they all do."""
+    listening = [c for c in _children(pid) if listening_sockets(c)]
+    return listening if len(listening) == n else None
+
+
+def _until(what, timeout_s: float = 120.0):
+    deadline = time.monotonic() + timeout_s
+    while not (value := what()):
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.2)
+    return value
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_serve_prints_url_and_token_once_and_stops_cleanly(tmp_path, sig):
     port = free_port()
@@ -46,10 +73,13 @@ def test_serve_prints_url_and_token_once_and_stops_cleanly(tmp_path, sig):
         assert lines[1].startswith("Experimenter token (shown once; keep it): ")
         token = lines[1].rsplit(" ", 1)[1].strip()
         before = set(listening_sockets(proc.pid))
-        # the app's own port and the participants' shared viser server (loopback only), nothing else yet
-        assert port in before and len(before) == 2, before
-        (hub_port,) = before - {port}
-        assert listening_sockets(proc.pid)[hub_port] == "v4:0100007F"
+        # the app process: its own port, nothing else yet
+        assert before == {port}, before
+        # the hunt workers it started (one per core), each with its viser server on loopback only
+        workers = _until(lambda: _hunt_workers(proc.pid, os.cpu_count() or 1))
+        hub_ports = {p for w in workers for p in listening_sockets(w)}
+        assert len(hub_ports) == len(workers), hub_ports
+        assert all(set(listening_sockets(w).values()) == {"v4:0100007F"} for w in workers)
         r = httpx.post(
             f"http://127.0.0.1:{port}/api/runs",
             json={"scenario": "lab-1", "condition": "fog", "strategies": [{"name": "wall-follow"}]},
@@ -76,7 +106,8 @@ def test_serve_prints_url_and_token_once_and_stops_cleanly(tmp_path, sig):
     assert proc.returncode == 0, err
     assert "Traceback" not in err
     listening = listening_sockets()
-    assert port not in listening and not ((viser_ports | {hub_port}) & set(listening))
+    assert port not in listening and not ((viser_ports | hub_ports) & set(listening))
+    assert not [w for w in workers if os.path.exists(f"/proc/{w}")], "a hunt worker outlived serve"
     # the interrupted episode was committed, with an end row saying it was stopped
     with Store(database_url_for(tmp_path / "data")) as store:
         (summary,) = store.list_sessions(kind="watch")
