@@ -249,17 +249,6 @@ def run_clients(spec: ClientSpec) -> dict[str, Any]:
 # The server side: one round of N participants.
 
 
-def child_pids(pid: int) -> list[int]:
-    """The processes whose parent is `pid` (Linux /proc)."""
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            with contextlib.suppress(OSError, IndexError, ValueError), open(f"/proc/{entry}/stat") as f:
-                if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
-                    out.append(int(entry))
-    return out
-
-
 def proc_cpu_s(pids: list[int]) -> float:
     """CPU seconds (user + system) of the processes `pids` so far (Linux /proc)."""
     tick = os.sysconf("SC_CLK_TCK")
@@ -353,6 +342,8 @@ def drive_round(
             url = stack.enter_context(running_nginx({"a": server.port}, run_dir=run_dir))
             ws_url = "ws" + url[len("http") :]
             master = int((run_dir / "nginx.pid").read_text())
+            from tests.app.web.server import child_pids
+
             nginx_pids = [master, *child_pids(master)]
         hunts = server.app.state.hunts
         hunts.warm()  # as `treasurehunt serve` does at start

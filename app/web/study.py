@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 from typing import Annotated, Any, Literal
 
 import anyio
@@ -54,6 +55,7 @@ from app.web.settings import SettingsDep
 router = APIRouter()
 COOKIE_PREFIX = "treasurehunt_p_"
 MAX_WS_MESSAGE_BYTES = 1000
+KEYS_MIN_INTERVAL_S = 0.02  # a hunt socket passes at most 50 key states a second (the page sends ~10)
 
 
 def cookie_name(study_id: str) -> str:
@@ -337,6 +339,7 @@ async def hunt_socket(websocket: WebSocket, study_id: str) -> None:
 
         loop.call_soon_threadsafe(put)
 
+    keys = KeysThrottle(lambda forward, turn: hunts.keys(participant.id, forward, turn), loop)
     unsubscribe = hunts.subscribe(participant.id, listener)
     latest = hunts.hud(participant.id)  # a HUD between the first look and subscribing is not lost
     first = latest if latest is not None else first
@@ -364,10 +367,10 @@ async def hunt_socket(websocket: WebSocket, study_id: str) -> None:
                 errors = [f"{'.'.join(map(str, e['loc'])) or 'message'}: {e['msg']}" for e in exc.errors()]
                 await websocket.send_json({"type": "error", "detail": "; ".join(errors)[:300]})
                 continue
-            # keys go down the worker's pipe at once (no reply awaited): a step must not stall this loop
+            # keys go down the worker's pipe (no reply awaited): a step must not stall this loop
             try:
                 if isinstance(command, Keys):
-                    hunts.keys(participant.id, command.forward, command.turn)
+                    keys(command.forward, command.turn)
                 elif isinstance(command, Reveal):
                     await run_in_threadpool(hunts.reveal, participant.id, command.target)
                 else:
@@ -391,9 +394,43 @@ async def hunt_socket(websocket: WebSocket, study_id: str) -> None:
             group.start_soon(until_done, receive)
     finally:
         unsubscribe()
+        keys.cancel()
         hunts.keys(participant.id, 0, 0)  # a dropped connection must not leave the avatar walking
         with contextlib.suppress(Exception):  # already closed by the browser
             await websocket.close(code=1000)
+
+
+class KeysThrottle:
+    """A hunt socket's keys on their way to the hunt (whose worker other participants share): at most one
+    state each `KEYS_MIN_INTERVAL_S`, and the latest one when that time is up, so that a flood of keys
+    messages reaches the worker as 50 a second and the last state sent is never lost."""
+
+    def __init__(self, send: Any, loop: asyncio.AbstractEventLoop) -> None:
+        self._send, self._loop = send, loop
+        self._latest: tuple[int, int] | None = None
+        self._sent_at = -math.inf
+        self._timer: asyncio.TimerHandle | None = None
+
+    def __call__(self, forward: int, turn: int) -> None:
+        self._latest = (forward, turn)
+        if self._timer is not None:
+            return  # the pending send takes this state
+        wait_s = self._sent_at + KEYS_MIN_INTERVAL_S - self._loop.time()
+        if wait_s <= 0:
+            self._flush()
+        else:
+            self._timer = self._loop.call_later(wait_s, self._flush)
+
+    def _flush(self) -> None:
+        self._timer = None
+        self._sent_at = self._loop.time()
+        if self._latest is not None:
+            self._send(*self._latest)
+
+    def cancel(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
 
 
 async def resolve_participant_view(study_id: str, websocket: WebSocket) -> tuple[int, dict[str, str]] | None:

@@ -12,7 +12,7 @@ import httpx
 import pytest
 
 from app.store import Store, database_url_for
-from tests.app.web.server import free_port, listening_sockets
+from tests.app.web.server import child_pids, free_port, listening_sockets
 
 
 def start_serve(data_dir, port, *, lines_expected=2, env=None):
@@ -37,22 +37,9 @@ def start_serve(data_dir, port, *, lines_expected=2, env=None):
         time.sleep(0.1)
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/stat") as f:
-                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
-                        out.append(int(entry))
-            except (OSError, IndexError, ValueError):
-                continue
-    return out
-
-
 def _hunt_workers(pid: int, n: int) -> list[int] | None:
     """The `n` child processes of `pid` that listen (the hunt workers' viser servers), once they all do."""
-    listening = [c for c in _children(pid) if listening_sockets(c)]
+    listening = [c for c in child_pids(pid) if listening_sockets(c)]
     return listening if len(listening) == n else None
 
 

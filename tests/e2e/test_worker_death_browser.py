@@ -34,7 +34,7 @@ def test_the_page_says_the_hunt_was_interrupted_and_offers_it_again(browser, app
     def episodes() -> dict:
         return store.episode_end_reasons(session)
 
-    context = browser.new_context(viewport={"width": 1200, "height": 800})
+    context = browser.new_context(viewport={"width": 800, "height": 600})  # a small laptop
     try:
         context.add_cookies(cookies)
         page = context.new_page()

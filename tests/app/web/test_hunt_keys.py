@@ -100,3 +100,54 @@ def test_keys_the_page_repeats_keep_the_avatar_moving(live_server, study):
     turned = moving_steps(log, "w_radps")
     assert len(turned) > math.ceil(KEY_HOLD_S / log.header["dt_s"]) + 2, turned
     assert turned[-1] < len(log.steps) - 1, "the key-up did not stop the turn"
+
+
+def test_a_flood_of_keys_reaches_the_hunt_throttled_and_its_last_state_is_kept(local_server, admin_headers):
+    """A participant sending keys as fast as a socket goes (to load the worker other participants share):
+    at most one state per KEYS_MIN_INTERVAL_S is passed on, and the last one sent is the one held."""
+    from app.web.study import KEYS_MIN_INTERVAL_S
+
+    with participant_client(local_server.url) as admin:
+        r = admin.post(
+            "/api/studies",
+            headers=admin_headers,
+            data={"study_id": "keys"},
+            files={"file": ("keys.json", json.dumps(PROTOCOL | {"steps": [
+                PROTOCOL["steps"][0],
+                {"kind": "active", "name": "hunt", "conditions": [{"condition": "none", "horizon_s": 30}]},
+            ]}).encode())},
+        )  # fmt: skip
+        assert r.status_code == 201, r.text
+    hunts = local_server.app.state.hunts
+    passed: list[tuple[int, int]] = []
+    forward_keys = hunts.keys
+
+    def counting(participant_id, forward, turn):
+        passed.append((forward, turn))
+        forward_keys(participant_id, forward, turn)
+
+    hunts.keys = counting
+    with participant_client(local_server.url) as client:
+        walk_to_active(client, "keys")
+        client.post("/api/study/keys/active/start").raise_for_status()
+        participant = local_server.app.state.store.list_participants("keys")[0]
+        headers = {"Cookie": cookie_header(client)}
+        with wsc.connect(
+            f"{local_server.ws_url}/ws/study/keys", additional_headers=headers, origin=local_server.url
+        ) as ws:
+            ws.recv(timeout=30)
+            states = [(1, 0), (0, 1), (-1, 0), (1, -1)]
+            t0 = time.monotonic()
+            for i in range(2000):
+                ws.send(json.dumps({"type": "keys", "forward": states[i % 4][0], "turn": states[i % 4][1]}))
+            ws.send(json.dumps({"type": "keys", "forward": -1, "turn": 1}))
+            sent_s = time.monotonic() - t0
+            deadline = time.monotonic() + 10
+            while not passed or passed[-1] != (-1, 1):
+                assert time.monotonic() < deadline, passed[-5:]
+                time.sleep(0.02)
+            elapsed_s = time.monotonic() - t0
+            hunt = hunts.local_hub.hunt(participant.id)
+            assert hunt.keyboard.held == (-1, 1)  # the last state sent is the one held
+    assert len(passed) <= elapsed_s / KEYS_MIN_INTERVAL_S + 3, (len(passed), elapsed_s, sent_s)
+    assert len(passed) < 2001 / 4  # throttled, not passed one for one
