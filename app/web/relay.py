@@ -9,7 +9,8 @@
 | relay | frames both ways, bytes as bytes, to `ws://127.0.0.1:<port>` of the scene's loopback viser |
 |       | server (`max_size=None`: scene messages pass 1 MiB; no deflate: it doubles the relay's CPU) |
 | filter | upstream, only the message types the view takes (`ClientMessages`), each re-encoded from its |
-|        | checked fields; viser's other client messages are dropped |
+|        | checked fields, at most one per `min_interval_s` (20 ms); viser's other client messages are |
+|        | dropped |
 | refuse | a client frame over the view's size cap (checked before any decoding), one that is not a |
 |        | viser message, or a taken type with wrong fields closes the client with 1008 and one log line |
 | close | the side that closes first has its code passed on (a stopped run gives the browser 1001) |
@@ -34,6 +35,7 @@ import asyncio
 import contextlib
 import logging
 import math
+import time
 from collections.abc import Awaitable, Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -117,6 +119,9 @@ class ClientMessages:
     view: str
     max_frame_bytes: Mapping[str, int]
     checks: Mapping[str, Callable[[Mapping[str, Any]], dict[str, Any]]]
+    # the least time between two messages passed upstream; sooner ones are dropped (a browser reports its
+    # camera at most every 20 ms: a faster client would only load the viser loop other views share)
+    min_interval_s: float = 0.02
     max_str_len: int = 64  # type and field names (the longest is 34 characters)
     max_array_len: int = 4
     max_map_len: int = 16
@@ -233,6 +238,7 @@ async def relay_viser(
         return upstream.close_code or 1000, upstream.close_reason or ""
 
     async def up() -> tuple[int, str]:
+        passed_at = -math.inf
         while True:
             message = await websocket.receive()
             if message["type"] == "websocket.disconnect":
@@ -250,6 +256,10 @@ async def relay_viser(
                     await websocket.close(code=POLICY_VIOLATION, reason=str(exc)[:120])
                 return POLICY_VIOLATION, str(exc)
             if passed is not None:
+                now = time.monotonic()
+                if now - passed_at < takes.min_interval_s:
+                    continue  # too soon after the last one: dropped (the next report carries the state)
+                passed_at = now
                 await upstream.send(passed)
 
     tasks = [asyncio.create_task(down()), asyncio.create_task(up())]

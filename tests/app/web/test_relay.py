@@ -234,3 +234,45 @@ def test_garbage_closes_the_sender_with_one_log_line(live_server, caplog, capfd,
     # the run and its other observers carry on
     with open_probe(url) as observer:
         observer.wait_for(lambda s: "/lane0/robot" in s.nodes, timeout_s=20)
+
+
+def test_camera_reports_faster_than_a_browser_sends_them_are_dropped(
+    local_server, admin_headers, monkeypatch
+):
+    """A client flooding camera reports (to load the viser loop other participants' frames run on): the
+    relay passes at most one per `min_interval_s`, and the client stays connected."""
+    sent: list[float] = []
+    real_connect = relay.connect
+
+    async def counting_connect(*args, **kwargs):
+        upstream = await real_connect(*args, **kwargs)
+        real_send = upstream.send
+
+        async def send(message, *a, **kw):
+            sent.append(time.monotonic())
+            return await real_send(message, *a, **kw)
+
+        upstream.send = send
+        return upstream
+
+    monkeypatch.setattr(relay, "connect", counting_connect)
+    study = make_study(local_server, admin_headers, "flood")
+    with participant_client(local_server.url) as client:
+        url, headers = hunting(local_server, client, study, "P9")
+        with wsc.connect(
+            url, subprotocols=[relay.SUBPROTOCOL], additional_headers=headers, origin=local_server.url
+        ) as ws:
+            frame = msgpack.packb(CAMERA)
+            t0 = time.monotonic()
+            for _ in range(1000):
+                ws.send(frame)
+            elapsed_s = time.monotonic() - t0
+            time.sleep(0.3)
+            ws.send(frame)  # still served
+            deadline = time.monotonic() + 5
+            while not sent or sent[-1] < t0 + elapsed_s + 0.25:
+                assert time.monotonic() < deadline, len(sent)
+                time.sleep(0.02)
+    span_s = sent[-1] - sent[0]
+    assert len(sent) <= span_s / relay.FIRST_PERSON_VIEW.min_interval_s + 2, (len(sent), span_s)
+    assert len(sent) < 1000 / 4
