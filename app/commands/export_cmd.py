@@ -1,5 +1,5 @@
 """`treasurehunt export SESSION --out FILE`: a stored session's event log as JSON Lines (and CSV tables);
-`treasurehunt export --study ID --out DIR`: everything a study recorded (`app.store.study_export`).
+`treasurehunt export --study ID --out DIR`: everything a study recorded (`app.exports.study`).
 
 The JSON Lines are the session's episodes one after another, each row as it was stored: an imported file
 comes back byte for byte (docs/store.md gives the rule). `--out -` writes to stdout. A study's export goes
@@ -60,6 +60,7 @@ def handle(args: argparse.Namespace) -> int:
             raise ValueError("--csv goes with SESSION: --study writes its CSV tables into DIR/csv")
         if args.out == "-":
             raise ValueError("--study writes a folder: give --out DIR (a new or empty folder), not -")
+    from app.exports.tables import export_csv
     from app.store import Store, UnknownSession, database_url_for
 
     with Store(database_url_for(args.data_dir, args.database_url)) as store:
@@ -73,15 +74,15 @@ def handle(args: argparse.Namespace) -> int:
             else:
                 store.export_jsonl(args.session, output_path(args.out, "--out"))
             if args.csv:
-                store.export_csv(args.csv, [args.session])
+                export_csv(store, args.csv, [args.session])
         except UnknownSession as exc:
             raise ValueError(str(exc)) from None
     return 0
 
 
 def _export_study(store: Store, study_id: str, out: str, *, include_pilot: bool = False) -> int:
+    from app.exports.study import export_study
     from app.store import UnknownStudy
-    from app.store.study_export import export_study
 
     try:
         result = export_study(store, study_id, out, include_pilot=include_pilot)

@@ -113,23 +113,10 @@ def _reading_sessions(handler):
 
 
 def _write_passive_session(store, session_id: str, path: Path) -> None:
-    from sim.passive_log import passive_header, write_passive_log
+    from sim.passive_log import write_passive_log
 
-    summary = store.session_detail(session_id).summary
-    meta = summary.meta or {}
-    if not isinstance(meta.get("passive_cues"), list) or "prior" not in meta:
-        raise ValueError(
-            f"session {session_id} has no passive cue table in its meta: not a participant's session"
-        )
-    header = passive_header(
-        meta["passive_cues"],
-        prior=meta["prior"],
-        session=session_id,
-        participant=summary.participant_id,
-        study=summary.study_id,
-        group=meta.get("group"),
-    )
-    write_passive_log(path, header, store.passive_trials(session_id))
+    log = store.passive_log(session_id)  # a session that is not a participant's: NoPassiveLog, a ValueError
+    write_passive_log(path, log.header, log.trials)
 
 
 def load_episode_logs(paths: list[Path]) -> list:

@@ -8,7 +8,6 @@ viser servers stop.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import sys
 
 WS_MAX_CLIENT_FRAME_BYTES = 64 * 1024  # uvicorn's default is 16 MiB
@@ -43,6 +42,7 @@ def handle(args: argparse.Namespace) -> int:
     import uvicorn
     from pydantic import ValidationError
 
+    from app.live.viser_internals import ExitZeroServer
     from app.store import Store, database_url_for
     from app.web.auth import ensure_admin_token
     from app.web.factory import create_app
@@ -74,36 +74,20 @@ def handle(args: argparse.Namespace) -> int:
     if new_token:
         print(f"Experimenter token (shown once; keep it): {new_token}")
     sys.stdout.flush()
-    _Server = _server_class()
     config = uvicorn.Config(
         create_app(settings, warm_hunt_workers=True),
         host=args.host,
         port=args.port,
-        ws_per_message_deflate=False,  # deflate doubles the viser relay's CPU (DESIGN §6)
+        # deflate doubles the viser relay's CPU (docs/architecture.md, "viser")
+        ws_per_message_deflate=False,
         # every client message of the app's sockets is small (the relay passes ≤ 512 bytes, /ws/runs 4 KiB):
         # a bigger frame is refused from its header (1009), before its payload is read
         ws_max_size=WS_MAX_CLIENT_FRAME_BYTES,
         log_level="warning",
     )
-    _Server(config).run()
+    ExitZeroServer(config).run()
     print("Treasure Hunt Lab stopped: runs ended, rows committed.")
     return 0
-
-
-def _server_class():
-    import uvicorn
-
-    class Server(uvicorn.Server):
-        """uvicorn's server, but a SIGINT or SIGTERM that shut it down gracefully ends with exit status 0
-        (uvicorn re-raises the signal after the shutdown, which would report the process as killed)."""
-
-        @contextlib.contextmanager
-        def capture_signals(self):
-            with super().capture_signals():
-                yield
-                self._captured_signals.clear()
-
-    return Server
 
 
 def _safe(url: str) -> str:

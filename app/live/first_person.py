@@ -35,15 +35,15 @@ from __future__ import annotations
 import functools
 import math
 import string
-import types
-import typing
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
+import viser
 
+from app.live import viser_internals
 from sim.conditions import Condition
+from sim.interface import Observation, TaskInfo
 from sim.world import Scenario
 
 WALL_HEIGHT_M = 2.4  # above eye height: the 2D line-of-sight model means nobody sees over a wall
@@ -152,7 +152,7 @@ def wall_panels(
 class ViewBuilder:
     """Turns the episode's true state into one participant's `ViewContent` (see the module docstring)."""
 
-    def __init__(self, scenario: Scenario, task: Any, frame: DisplayFrame, labels: OpaqueLabels) -> None:
+    def __init__(self, scenario: Scenario, task: TaskInfo, frame: DisplayFrame, labels: OpaqueLabels) -> None:
         self._scenario = scenario
         self._positions = {t.id: (t.x_m, t.y_m) for t in scenario.targets}
         self._features = scenario.model.features
@@ -162,7 +162,7 @@ class ViewBuilder:
         self.frame = frame
         self.labels = labels
 
-    def content(self, pose: tuple[float, float, float], obs: Any) -> ViewContent:
+    def content(self, pose: tuple[float, float, float], obs: Observation) -> ViewContent:
         panels = wall_panels(pose, self._depth_angles, np.asarray(obs.depth_m), self._radius_m)
         ends = self.frame.points(panels.reshape(-1, 2)).reshape(-1, 4)
         walls = np.round(ends, 3).astype(np.float32).tobytes()
@@ -198,28 +198,6 @@ def _panels_mesh(walls: bytes, z0_m: float, z1_m: float) -> tuple[np.ndarray, np
     corners = np.array([0, 1, 2, 0, 2, 3], dtype=np.uint32)
     faces = (base + corners).reshape(-1, 3)
     return vertices.reshape(-1, 3), faces
-
-
-def cache_prop_hints() -> None:
-    """Make viser's scene handles read their props' type hints from a cache per props class.
-
-    viser 1.1.1 evaluates `typing.get_type_hints` of the props class once per handle (a `cached_property`
-    on each new handle): ~0.9 ms, half of what creating a scene node costs, paid for every node of every
-    target that comes into a participant's view. The hints of a class do not change, so one evaluation
-    per class gives the same dict (read-only here; viser only looks names up in it). Idempotent; the
-    pinned viser's private API, held by tests/app/live/test_first_person.py."""
-    from viser import _assignable_props_api as props_api
-
-    base = props_api.AssignablePropsBase
-    if getattr(base, "_treasurehunt_hints_cached", False):
-        return
-
-    @functools.cache
-    def hints(cls: type) -> types.MappingProxyType:
-        return types.MappingProxyType(typing.get_type_hints(cls))
-
-    base._prop_hints = property(lambda self: hints(type(self._impl.props)))
-    base._treasurehunt_hints_cached = True
 
 
 def _cylinder_mesh(radius_m: float, z0_m: float, z1_m: float, segments: int = 16) -> tuple:
@@ -281,15 +259,15 @@ class FirstPersonScene:
     the walls' two meshes updated in place (new vertices and faces), not re-created; a target is 4–6
     nodes (its frame, stand, object, bands, reach ring, label)."""
 
-    def __init__(self, client: Any, eye_height_m: float, pose: tuple[float, float, float]) -> None:
-        from viser import _messages
-
-        cache_prop_hints()
+    def __init__(
+        self, client: viser.ClientHandle, eye_height_m: float, pose: tuple[float, float, float]
+    ) -> None:
+        viser_internals.cache_prop_hints()
         self._client = client
-        self._messages = _messages
         self._eye_height_m = eye_height_m
         self._walls: bytes | None = None
-        self._wall_handles: tuple[Any, Any] | None = None  # (/walls, /baseboard) while walls are drawn
+        # (/walls, /baseboard) while walls are drawn
+        self._wall_handles: tuple[viser.MeshHandle, viser.MeshHandle] | None = None
         self._fog: tuple[float | None] | None = None  # the fog drawn, once known (first draw)
         self._targets: dict[str, TargetLook] = {}
         self._camera: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # last sent
@@ -318,15 +296,10 @@ class FirstPersonScene:
             shadow_opacity=0.0,
             infinite_grid=False,
         )
-        self._queue(self._messages.SetCameraFovMessage(VERTICAL_FOV_RAD))
-        self._queue(self._messages.SetCameraUpDirectionMessage((0.0, 0.0, 1.0)))
-        self.set_camera(pose)
-
-    def _queue(self, message: Any) -> None:
         # viser's camera setters cost ~35 ms p99 at 20 participants; queuing the same messages on the
-        # connection costs ~7 (DESIGN §6). Private API of the pinned viser 1.1.1, held by a test.
-        self._client._websock_connection.queue_message(message)
-        self._unflushed = True
+        # client's connection ~7 (app.live.viser_internals)
+        viser_internals.queue_camera_setup(client, fov_rad=VERTICAL_FOV_RAD, up_direction=(0.0, 0.0, 1.0))
+        self.set_camera(pose)
 
     def set_camera(self, pose: tuple[float, float, float]) -> bool:
         """Queue the camera for `pose`, if it moved since the last one sent; True if queued."""
@@ -335,10 +308,8 @@ class FirstPersonScene:
         if camera == self._camera:
             return False
         self._camera = camera
-        m = self._messages
-        with self._client.atomic():  # one wake-up of viser's loop for both (each is a system call)
-            self._queue(m.SetCameraPositionMessage(camera[0]))
-            self._queue(m.SetCameraLookAtMessage(camera[1]))
+        viser_internals.queue_camera_pose(self._client, camera[0], camera[1])
+        self._unflushed = True
         return True
 
     def _draw_sky(self, fog_radius_m: float | None) -> None:

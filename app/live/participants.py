@@ -6,15 +6,16 @@ all of them, a per-client scene for each view.
 | `Hunt` | one participant's active trial: an `Episode` stepped at real time (one step per dt) with a |
 |        | `KeyboardStrategy`, rows written through the store's sink as they happen, the participant's |
 |        | view (`first_person`) and HUD computed from the episode's state |
-| `ParticipantHub` | the shared viser server (DESIGN §6: per-client scenes on one server held 20 |
-|                  | participants at 20 Hz; a server each did not), the 30 Hz frames, the binding of viser |
-|                  | clients to participants |
+| `ParticipantHub` | the shared viser server (per-client scenes on one server held 20 participants |
+|                  | at 20 Hz; a server each did not: docs/architecture.md, "viser"), the 30 Hz frames, |
+|                  | the binding of viser clients to participants |
 
 Binding: viser does not say who a connection is. The app's relay authenticates the participant, asks the
 hub for a one-time nonce (`bind_nonce`) and sends it upstream as the `X-Treasurehunt-Bind` header; the hub
-reads it when viser accepts the connection and from then on draws that participant's view into that
-client's scene. A connection without a valid nonce is given nothing (nothing is ever put on `server.scene`).
-A reload is a new client: it gets the view rebuilt from the episode's state.
+reads it when viser accepts the connection (`viser_internals.on_socket_open`) and from then on draws that
+participant's view into that client's scene. A connection without a valid nonce is given nothing
+(nothing is ever put on `server.scene`). A reload is a new client: it gets the view rebuilt from the
+episode's state.
 
 Frames: every 1/30 s each view's camera is set at the avatar's pose, moved on from the last step by the
 keys held now (at most one step ahead), and sent only if it moved; when a participant's keys change, their
@@ -22,8 +23,9 @@ camera is sent at once (`nudge`), so a key shows within a few milliseconds inste
 step; the step then corrects the pose (a wall stops the body). Scene content changes at steps only, and
 only what changed is sent: a view whose camera and scene did not change is sent nothing. The frames run
 as callbacks on viser's own event loop thread, so that they never wait for the GIL while that loop
-serialises and compresses what they queued (`_tick`). The clock of a hunt starts when its first view is
-attached, its first step in the frame of the step period the fewest hunts step in (`_step_phase`).
+serialises and compresses what they queued (`_tick`, `viser_internals.event_loop`). The clock of a hunt
+starts when its first view is attached, its first step in the frame of the step period the fewest hunts
+step in (`_step_phase`).
 
 Keys expire: a keys message holds for `KEY_HOLD_S` of the hunt's clock. The page repeats it every
 `KEY_REFRESH_MS` while a key is held; a step scheduled more than `KEY_HOLD_S` after the last keys message
@@ -49,7 +51,10 @@ from typing import Any
 import numpy as np
 import viser
 
+from app.live import viser_internals
 from app.live.first_person import DisplayFrame, FirstPersonScene, OpaqueLabels, ViewBuilder
+from app.store import Store
+from app.study.runner import ActiveTrialSpec
 from sim.episode import Episode
 from sim.interface import Classify, Observe
 from sim.log import end_row, header_row, step_row
@@ -92,7 +97,7 @@ def _advance(pose: tuple[float, float, float], v_mps: float, w_radps: float, dt_
 class Hunt:
     """One participant's active trial (see the module docstring). All methods run under `self.lock`."""
 
-    def __init__(self, spec: Any, store: Any) -> None:
+    def __init__(self, spec: ActiveTrialSpec, store: Store) -> None:
         from sim.scenario import load_scenario
 
         scenario = load_scenario(spec.scenario)
@@ -100,7 +105,7 @@ class Hunt:
             scenario = dataclasses.replace(
                 scenario, limits=dataclasses.replace(scenario.limits, horizon_s=spec.horizon_s)
             )
-        if getattr(spec, "start_region", None) is not None:
+        if spec.start_region is not None:
             # the protocol's start region: the start pose comes from the hunt's secret seed like the world
             # (the header's start_pose is the drawn one; the world, and its content hash, are the scenario's)
             scenario = dataclasses.replace(scenario, start_region=spec.start_region)
@@ -167,7 +172,7 @@ class Hunt:
         self.keyboard.decide(Classify(target, value))
 
     # -- time ------------------------------------------------------------------------------------------
-    def attach(self, client: Any, start_at: Callable[[float], float] | None = None) -> None:
+    def attach(self, client: viser.ClientHandle, start_at: Callable[[float], float] | None = None) -> None:
         """Draw the view into `client`'s scene. The first view starts the clock: the first step at
         `start_at(dt_s)` (the hub's choice of phase), else now."""
         view = FirstPersonScene(client, self.eye_height_m, self.content.pose)
@@ -266,7 +271,7 @@ class Hunt:
 class ParticipantHub:
     def __init__(
         self,
-        store: Any,
+        store: Store,
         on_done: Callable[[str, int], None],
         *,
         frame_hz: float = FRAME_HZ,
@@ -283,7 +288,7 @@ class ParticipantHub:
         self.frame_cpu_s: collections.deque[float] = collections.deque(maxlen=20_000)
         self.frame_errors = 0  # frames, steps and views that raised (each is logged)
         self.server = _quiet_server()
-        self.server._websock_server.on_client_connect(self._on_connection)
+        viser_internals.on_socket_open(self.server, BIND_HEADER, self._on_connection)
         self.server.on_client_connect(self._on_client)
         self.server.on_client_disconnect(self._on_client_gone)
         self._stop = threading.Event()
@@ -291,7 +296,7 @@ class ParticipantHub:
         self._dirty: set[str] = set()  # participants whose keys changed since the last frame
         self._nudge_pending = False
         # The frames run on viser's own event loop thread (module docstring: Frames), as callbacks
-        self._loop = self.server._websock_server._background_event_loop
+        self._loop = viser_internals.event_loop(self.server)
         self._next_frame = time.monotonic()
         self._loop.call_soon_threadsafe(self._tick)
 
@@ -306,16 +311,14 @@ class ParticipantHub:
             self._binds[nonce] = participant_id
         return nonce
 
-    def _on_connection(self, conn: Any) -> None:
+    def _on_connection(self, client_id: int, nonce: str | None) -> None:
         # runs in viser's loop when the socket opens, before the client's first message
-        connection = self.server._websock_server._live_connections.get(conn.client_id)
-        nonce = connection.request.headers.get(BIND_HEADER) if connection is not None else None
         with self._lock:
             participant = self._binds.pop(nonce, None) if nonce else None
             if participant is not None:
-                self._owner[conn.client_id] = participant
+                self._owner[client_id] = participant
 
-    def _on_client(self, client: Any) -> None:
+    def _on_client(self, client: viser.ClientHandle) -> None:
         with self._lock:
             participant = self._owner.get(client.client_id)
             hunt = self._hunts.get(participant) if participant else None
@@ -324,7 +327,7 @@ class ParticipantHub:
                 if not hunt.done:
                     hunt.attach(client, self._step_phase)
 
-    def _on_client_gone(self, client: Any) -> None:
+    def _on_client_gone(self, client: viser.ClientHandle) -> None:
         with self._lock:
             participant = self._owner.pop(client.client_id, None)
             hunt = self._hunts.get(participant) if participant else None
@@ -333,7 +336,7 @@ class ParticipantHub:
                 hunt.detach(client.client_id)
 
     # -- hunts ----------------------------------------------------------------------------------------
-    def start(self, spec: Any) -> Hunt:
+    def start(self, spec: ActiveTrialSpec) -> Hunt:
         """The participant's hunt for `spec` (the running one if it is that trial already)."""
         with self._lock:  # held while building (a few ms): two starts of one trial make one hunt
             hunt = self._hunts.get(spec.participant_id)

@@ -9,6 +9,7 @@ from app.store.migrate import DatabaseVersionError
 from app.store.records import (
     DuplicateImport,
     EpisodeSummary,
+    NoPassiveLog,
     Participant,
     ParticipantEvent,
     PassiveTrialRecord,
@@ -28,6 +29,7 @@ __all__ = [
     "DuplicateImport",
     "EpisodeSink",
     "EpisodeSummary",
+    "NoPassiveLog",
     "Participant",
     "ParticipantEvent",
     "PassiveTrialRecord",

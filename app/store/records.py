@@ -37,6 +37,16 @@ class DuplicateImport(ValueError):
         self.session_id = session_id
 
 
+class NoPassiveLog(ValueError):
+    """The session's passive trials make no passive log: `reason` says why (its meta has no valid cue
+    table, or a trial's cues do not fit it); its trials are still in the store."""
+
+    def __init__(self, session_id: str, reason: str) -> None:
+        super().__init__(f"session {session_id} has no passive log: {reason}")
+        self.session_id = session_id
+        self.reason = reason
+
+
 class UnknownSession(UnknownRecord):
     what = "session"
 

@@ -27,6 +27,7 @@ from fastapi import APIRouter, File, Form, HTTPException, Query, Request, Upload
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
+from app.exports.tables import export_csv
 from app.store.records import DuplicateImport
 from app.web.auth import AdminDep
 from app.web.settings import SettingsDep
@@ -115,7 +116,7 @@ async def session_csv(request: Request, _: AdminDep, session_id: str) -> Respons
 
     def build() -> bytes:
         with tempfile.TemporaryDirectory() as tmp:
-            paths = store.export_csv(Path(tmp), [session_id])
+            paths = export_csv(store, Path(tmp), [session_id])
             buf = io.BytesIO()
             with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
                 for path in paths:

@@ -23,7 +23,7 @@ its SHA-256 is stored; it reaches that participant's session only: 401 without i
 Experimenter (the token): `GET/POST /api/studies`, `POST /api/studies/{id}/open|close`,
 `GET /api/studies/{id}/participants` (each one's progress, exclusion, deletion),
 `GET /api/studies/{id}/export.zip` (CSV per table, a Psych-DS dataset, JSON Lines per active episode and
-per passive session: app.store.study_export; pilot participants only with `?include_pilot=true`),
+per passive session: app.exports.study; pilot participants only with `?include_pilot=true`),
 `POST /api/studies/{id}/participants/{participant}/exclude` and `.../delete` (`{by, reason}`: excluded
 from analysis, data kept; or a withdrawal: their data deleted, the record kept).
 
@@ -621,14 +621,14 @@ async def exclude_or_delete(
 
 @router.get("/api/studies/{study_id}/export.zip")
 async def export_zip(request: Request, _: AdminDep, study_id: str, include_pilot: bool = False) -> Response:
-    """The study's export (app.store.study_export); pilot participants only with `?include_pilot=true`."""
+    """The study's export (app.exports.study); pilot participants only with `?include_pilot=true`."""
     import io
     import tempfile
     import zipfile
     from pathlib import Path
 
+    from app.exports.study import export_study
     from app.store import UnknownStudy
-    from app.store.study_export import export_study
 
     store = request.app.state.store
 

@@ -1,13 +1,12 @@
 """The first-person scene's drawing on a real viser server, seen by a headless client: what a draw sends
-(a target in a few nodes, walls updated in place, a camera only when it moved) and the cache of viser's
-prop hints it relies on (app/live/first_person.py)."""
+(a target in a few nodes, walls updated in place, a camera only when it moved) (app/live/first_person.py;
+the cache of viser's prop hints it relies on is tested with app/live/viser_internals.py)."""
 
 from __future__ import annotations
 
 import contextlib
 import io
 import time
-import typing
 
 import numpy as np
 import pytest
@@ -18,7 +17,6 @@ from app.live.first_person import (
     FirstPersonScene,
     TargetLook,
     ViewContent,
-    cache_prop_hints,
     stand_mesh,
 )
 from tests.app.viser_probe import open_probe
@@ -44,20 +42,6 @@ def scene():
 
 def _walls(*segments) -> bytes:
     return np.asarray(segments, dtype=np.float32).tobytes()
-
-
-def test_the_prop_hints_are_the_classes_and_evaluated_once_per_class(scene):
-    view, _ = scene
-    cache_prop_hints()  # idempotent
-    scene_api = view._client.scene
-    a = scene_api.add_icosphere("/a", radius=0.1)
-    b = scene_api.add_icosphere("/b", radius=0.2)
-    assert dict(a._prop_hints) == typing.get_type_hints(type(a._impl.props))
-    assert a._prop_hints is b._prop_hints  # one evaluation for the class
-    b.radius = 0.3  # assignment still goes through the hints (a props update)
-    assert b.radius == 0.3
-    with pytest.raises(TypeError):
-        a._prop_hints["radius"] = int  # read-only: no handle can change another's hints
 
 
 def test_the_stand_is_one_closed_mesh_from_the_floor_to_the_plate():

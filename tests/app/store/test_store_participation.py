@@ -11,6 +11,7 @@ import pytest
 from sqlalchemy import create_engine, text
 from sqlalchemy.pool import NullPool
 
+from app.exports.tables import export_csv
 from app.store import Store, migrate
 from sim.passive_log import PassiveTrialRecord
 from tests.app.store.helpers import count_rows
@@ -47,7 +48,7 @@ def test_a_128_bit_seed_is_kept_whole_through_the_sink_the_tables_and_an_import(
     sink.close()
     (episode,) = store.session_detail(session_id).episodes
     assert episode.seed == SEED_128 and store.episode_logs(session_id)[0].header["seed"] == SEED_128
-    store.export_csv(tmp_path / "csv", [session_id])
+    export_csv(store, tmp_path / "csv", [session_id])
     with open(tmp_path / "csv" / "episodes.csv", encoding="utf-8") as f:
         assert [r["seed"] for r in csv.DictReader(f)] == [str(SEED_128)]
     log = tmp_path / "hunt.jsonl"

@@ -7,6 +7,7 @@ from datetime import UTC, datetime, timedelta
 
 import pytest
 
+from app.exports.tables import export_csv
 from app.store import PassiveTrialRecord, UnknownParticipant, UnknownSession, UnknownStudy
 
 
@@ -77,7 +78,8 @@ def test_unknown_sessions_are_named(store, tmp_path):
         lambda: store.episode_logs("abc123"),
         lambda: store.passive_trials("abc123"),
         lambda: store.add_passive_trial("abc123", trial()),
-        lambda: store.export_csv(tmp_path / "csv", ["abc123"]),
+        lambda: export_csv(store, tmp_path / "csv", ["abc123"]),
+        lambda: store.passive_log("abc123"),
     ):
         with pytest.raises(UnknownSession, match="abc123") as info:
             call()

@@ -1,17 +1,19 @@
-"""CSV export: one file per table, each with its header row and one row per stored record."""
+"""CSV export (app/exports/tables.py): one file per table, each with its header row and one row per stored
+record."""
 
 from __future__ import annotations
 
 import csv
 
-from app.store import PassiveTrialRecord
-from app.store.csv_export import (
+from app.exports.tables import (
     DECISION_COLUMNS,
     EPISODE_COLUMNS,
     SESSION_COLUMNS,
     STEP_COLUMNS,
     TRIAL_COLUMNS,
+    export_csv,
 )
+from app.store import PassiveTrialRecord
 
 FILES = ("sessions.csv", "episodes.csv", "steps.csv", "decisions.csv", "passive_trials.csv")
 
@@ -32,7 +34,7 @@ def test_every_table_is_written_with_its_header_and_its_rows(store, two_episode_
                 f"t{i}", "main", 0, i, [1, 0], [0, 1], "left", "left", 400.0, None, False, True
             ),
         )
-    paths = store.export_csv(tmp_path / "csv")
+    paths = export_csv(store, tmp_path / "csv")
     assert [p.name for p in paths] == list(FILES)
     logs = store.episode_logs(imported)
     n_steps = sum(len(log.steps) for log in logs)
@@ -65,9 +67,9 @@ def test_every_table_is_written_with_its_header_and_its_rows(store, two_episode_
 def test_the_export_can_be_limited_to_sessions_and_an_empty_store_gives_headers_only(
     store, episode_file, tmp_path
 ):
-    assert all(len(read(p)[1]) == 0 for p in store.export_csv(tmp_path / "empty"))
+    assert all(len(read(p)[1]) == 0 for p in export_csv(store, tmp_path / "empty"))
     [one] = store.import_jsonl(episode_file)
     store.import_jsonl(episode_file, allow_duplicate=True)  # a second session of the same bytes
-    paths = store.export_csv(tmp_path / "one", [one])
+    paths = export_csv(store, tmp_path / "one", [one])
     counts = {p.name: len(read(p)[1]) for p in paths}
     assert counts["sessions.csv"] == 1 and counts["episodes.csv"] == 1 and counts["steps.csv"] == 300

@@ -1,6 +1,7 @@
-"""The study export's `psychds/` folder against the Psych-DS 1.0.0 rules (an excerpt of the public schema
-model, with its source, in `psychds_rules_1.0.0.json` beside this file), checked by a validator written
-here from those rules. The validator is attacked too: each rule it checks catches a dataset that breaks it.
+"""The study export's `psychds/` folder (app/exports/psychds.py) against the Psych-DS 1.0.0 rules (an
+excerpt of the public schema model, with its source, in `psychds_rules_1.0.0.json` beside this file),
+checked by a validator written here from those rules. The validator is attacked too: each rule it checks
+catches a dataset that breaks it.
 
 Where the rules leave a reading open: `schemaVersion` is defined by `objects/metadata.yaml` as "the
 version of the data specification that this dataset conforms to" and is how a validator picks its rules, so
@@ -21,8 +22,8 @@ from pathlib import Path
 
 import pytest
 
-from app.store.study_export import export_study
-from tests.app.store.test_study_export import keyboard_logs, study  # noqa: F401 - fixtures
+from app.exports.study import export_study
+from tests.exports.test_study import keyboard_logs, study  # noqa: F401 - fixtures
 
 RULES = json.loads((Path(__file__).with_name("psychds_rules_1.0.0.json")).read_text(encoding="utf-8"))
 _TYPES = {"string": str, "array": list}

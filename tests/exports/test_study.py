@@ -1,5 +1,5 @@
-"""The per-study export: CSV tables, a Psych-DS dataset, one JSON Lines log per episode and per passive
-session; the participant's external id never leaves the store."""
+"""The per-study export (app/exports/study.py): CSV tables, a Psych-DS dataset, one JSON Lines log per
+episode and per passive session; the participant's external id never leaves the store."""
 
 from __future__ import annotations
 
@@ -12,16 +12,11 @@ from pathlib import Path
 
 import pytest
 
+from app.exports import study as study_export
+from app.exports.psychds import ACTIVE_COLUMNS, PASSIVE_COLUMNS, KeywordLabels
+from app.exports.study import PARTICIPANT_COLUMNS, PARTICIPANT_SUMMARY_COLUMNS, export_study
 from app.store import PassiveTrialRecord, Store, UnknownStudy
 from app.store.rows import read_jsonl
-from app.store.study_export import (
-    ACTIVE_COLUMNS,
-    PARTICIPANT_COLUMNS,
-    PARTICIPANT_SUMMARY_COLUMNS,
-    PASSIVE_COLUMNS,
-    KeywordLabels,
-    export_study,
-)
 from sim.episode import Episode
 from sim.log import MemoryLog, read_log
 from sim.metrics import metrics_from_log
@@ -416,17 +411,17 @@ def test_an_episode_stored_while_the_export_runs_gets_its_file_under_its_own_ind
     store, study, outside, keyboard_logs, monkeypatch
 ):
     _, session = study["b"]
-    export_csv = store.export_csv
+    export_csv = study_export.export_csv
 
-    def then_an_episode_begins(directory, session_ids):
-        paths = export_csv(directory, session_ids)
+    def then_an_episode_begins(store_, directory, session_ids):
+        paths = export_csv(store_, directory, session_ids)
         sink = store.episode_sink(session, 5)  # indices need not be consecutive
         for row in keyboard_logs["fog"]:
             sink.write(row)
         sink.close()
         return paths
 
-    monkeypatch.setattr(store, "export_csv", then_an_episode_begins)
+    monkeypatch.setattr(study_export, "export_csv", then_an_episode_begins)
     result = export_study(store, study["id"], outside / "x")
     [late] = [p for p in result.episodes if p.name.endswith(f"{session}_5_fog.jsonl")]
     assert read_log(late).rows == keyboard_logs["fog"]
