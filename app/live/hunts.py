@@ -2,19 +2,20 @@
 
 | part | what |
 |---|---|
-| `LocalHunts` | hunts in the process that holds it: a `ParticipantHub` (its loopback viser server and 30 Hz |
-|              | frame loop) and the calls the web app makes, by participant id; what a hunt tells (its HUD, |
-|              | its end) goes to two callbacks |
-| `worker_main` | a worker process: its own store connection, a `LocalHunts`, and a pipe to the app |
-| `WorkerProcess` | the app's end of one worker: starts it, calls it, reads what it tells, sees it die |
-| `Hunts` | what the routes use: routes each participant to a worker (or to a `LocalHunts` here when |
-|         | `workers=0`), keeps their latest HUD and the HUD listeners of their sockets, and handles a |
-|         | worker's death |
-
+| `LocalHunts` (app.live.local_hunts) | hunts in the process that holds it: a `ParticipantHub` (its |
+|                  | loopback viser server and 30 Hz frame loop) and the calls the web app makes, by |
+|                  | participant id; what a hunt tells (its HUD, its end) goes to two callbacks |
+| `worker_main`, `WorkerProcess` (app.live.workers) | a worker process (its own store connection, a |
+|                  | `LocalHunts`, and a pipe to the app), and the app's end of one: starts it, calls it, |
+|                  | reads what it tells, sees it die |
+| `Hunts` (here) | what the routes use: routes each participant to a worker (or to a `LocalHunts` here |
+|                  | when `workers=0`), keeps their latest HUD and the HUD listeners of their sockets, |
+|                  | and handles a worker's death |
 Why workers: one Python process runs one core at a time (the GIL), and at 20 participants the steps,
 the per-client scenes, viser's serialisation and compression and the relay's byte pumping all compete for
-it (issue 18: p99 113 ms a frame). A worker holds the hunts it was given — their episodes, viser server,
-frame loop and store sink — and the app process keeps the HTTP routes, the relay and the study runner.
+it (a frame's p99 was 54 ms, with every hunt in the app's process: docs/app.md, "Participants at once").
+A worker holds the hunts it was given — their episodes, viser server, frame loop and store sink — and the
+app process keeps the HTTP routes, the relay and the study runner.
 The relay connects a participant's viser socket to the port of their worker (`view_target`), and their
 key messages go down the worker's pipe.
 
@@ -29,362 +30,34 @@ most the last second of steps is lost), the study runner applies the protocol's 
 (`on_lost`), the participant's sockets are told `ended: stopped`, and a new worker is started in its place
 (after 1 s, doubling up to 30 s while starts keep failing).
 
-The pipe carries pickled tuples: `("call", id, method, args)` → `("ret", id, ok, value)`;
-`("keys", participant, forward, turn)` one way (no reply: a key must not wait); from the worker
-`("ready", port)`, `("hud", participant, hud)` and `("done", participant, episode_index)`, in the order
-the worker's hub made them (so the runner has moved on before the page reads `ended`).
+The pipe's messages: app.live.workers.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
 import contextlib
-import itertools
 import logging
-import multiprocessing
-import os
-import queue
 import threading
 import time
-import weakref
 from collections.abc import Callable
 from typing import Any
+
+from sqlalchemy.engine import make_url
+
+from app.live.local_hunts import LocalHunts
+from app.live.participants import ParticipantHub
+from app.live.workers import CALL_TIMEOUT_S, HuntsUnavailable, WorkerProcess
+from app.store import Store
+from app.store.engine import is_memory_sqlite
+from app.study.runner import ActiveTrialSpec
+
+__all__ = ["Hunts", "HuntsUnavailable"]
 
 log = logging.getLogger("treasurehunt.hunts")
 
 HudListener = Callable[[dict[str, Any]], None]
-READY_TIMEOUT_S = 120.0  # a worker imports numpy, viser, the simulator: ~2 s alone, far more on a busy box
-CALL_TIMEOUT_S = 30.0
-RESTART_DELAY_S = (1.0, 30.0)
-GIL_SWITCH_INTERVAL_S = (
-    0.001  # a worker's (Python's default: 0.005)  # first delay, cap (doubling while restarts fail)
-)
-
-
-class HuntsUnavailable(RuntimeError):
-    """No worker can take a hunt now (all of them are restarting)."""
-
-
-class LocalHunts:
-    """Hunts in this process, by participant id (a worker's, or the app's own when `workers=0`)."""
-
-    def __init__(
-        self,
-        store: Any,
-        on_done: Callable[[str, int], None],
-        on_hud: Callable[[str, dict[str, Any]], None],
-    ) -> None:
-        from app.live.participants import ParticipantHub
-
-        self._on_hud = on_hud
-        self._forwarded: weakref.WeakSet = weakref.WeakSet()  # hunts whose HUDs go to on_hud
-        self.hub = ParticipantHub(store, on_done)
-
-    @property
-    def port(self) -> int:
-        return self.hub.port
-
-    def start(self, spec: Any) -> dict[str, Any]:
-        hunt = self.hub.start(spec)
-        participant = spec.participant_id
-        with hunt.lock:
-            if hunt not in self._forwarded:  # a start of the running trial finds the same hunt
-                self._forwarded.add(hunt)
-                hunt.hud_listeners.append(lambda hud: self._on_hud(participant, hud))
-            return hunt.hud()
-
-    def stop(self, participant_id: str) -> bool:
-        return self.hub.stop(participant_id)
-
-    def keys(self, participant_id: str, forward: int, turn: int) -> None:
-        hunt = self.hub.hunt(participant_id)
-        if hunt is not None and hunt.press(forward, turn):
-            self.hub.nudge(participant_id)
-
-    def reveal(self, participant_id: str, label: str) -> None:
-        hunt = self.hub.hunt(participant_id)
-        if hunt is not None:
-            hunt.reveal(label)
-
-    def classify(self, participant_id: str, label: str, value: str) -> None:
-        hunt = self.hub.hunt(participant_id)
-        if hunt is not None:
-            hunt.classify(label, value)
-
-    def t_s(self, participant_id: str) -> float | None:
-        hunt = self.hub.hunt(participant_id)
-        return None if hunt is None else hunt.t_s
-
-    def bind(self, participant_id: str) -> tuple[int, str]:
-        """(viser port, one-time nonce) for the participant's viser socket."""
-        return self.hub.port, self.hub.bind_nonce(participant_id)
-
-    def stats(self) -> dict[str, Any]:
-        """For benchmarks: this process's frame loop durations and CPU."""
-        from app.live.participants import FRAME_HZ
-
-        return {
-            "pid": os.getpid(),
-            "frame_times_s": list(self.hub.frame_times_s),
-            "frame_cpu_s": list(self.hub.frame_cpu_s),
-            "frame_hz": FRAME_HZ,
-            "cpu_s": time.process_time(),
-            "hunts": self.hub.n_hunts,
-            "frame_errors": self.hub.frame_errors,
-            "thread_cpu_s": self.thread_cpu_s(),
-        }
-
-    def thread_cpu_s(self) -> dict[str, float]:
-        """CPU seconds of each of this process's Python threads (Linux /proc; {} elsewhere)."""
-        out: dict[str, float] = {}
-        tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-        for thread in threading.enumerate():
-            try:
-                with open(f"/proc/self/task/{thread.native_id}/stat") as f:
-                    fields = f.read().rsplit(")", 1)[1].split()
-            except (OSError, IndexError, TypeError):
-                continue
-            name = thread.name.split("-", 1)[0] if thread.name.startswith("worker-call") else thread.name
-            out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick  # utime + stime
-        return out
-
-    def profile_frames(self, seconds: float, top: int = 40) -> dict[str, Any]:
-        """cProfile the frame loop's frames for `seconds` (benchmarks/bench_participants.py --profile):
-        cumulative seconds of each function and the number of frames profiled."""
-        import cProfile
-        import pstats
-
-        profiler = cProfile.Profile()
-        frames = [0]
-        original = self.hub._frame
-
-        def profiled(now: float) -> None:
-            frames[0] += 1
-            profiler.enable()
-            try:
-                original(now)
-            finally:
-                profiler.disable()
-
-        self.hub._frame = profiled
-        try:
-            time.sleep(seconds)
-        finally:
-            self.hub._frame = original
-        stats = pstats.Stats(profiler)
-        rows = []
-        for (file, line, name), (_, ncalls, tottime, cumtime, _) in stats.stats.items():
-            rows.append({"function": f"{os.path.basename(file)}:{line} {name}", "calls": ncalls,
-                         "self_s": tottime, "cum_s": cumtime})  # fmt: skip
-        rows.sort(key=lambda r: -r["cum_s"])
-        return {
-            "frames": frames[0],
-            "functions": rows[:top],
-            "all": {r["function"]: r["cum_s"] for r in rows},
-        }
-
-    def close(self, reason: str = "stopped") -> None:
-        self.hub.close(reason)
-
-
-# -- the worker process -------------------------------------------------------------------------------
-
-
-def worker_main(conn: Any, database_url: str, name: str) -> None:
-    """A worker process's entry point: serve `conn` until the app closes it or goes away."""
-    import signal
-
-    from app.store import Store
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the app stops us
-    logging.basicConfig(level=logging.WARNING, format=f"%(levelname)s [{name}] %(name)s: %(message)s")
-    send_lock = threading.Lock()
-
-    def send(message: tuple) -> None:
-        with send_lock, contextlib.suppress(OSError, EOFError, BrokenPipeError):
-            conn.send(message)
-
-    # What the hunts tell (HUDs, ends) leaves through a queue and a sender thread: a pipe write from the
-    # frame loop is a system call, and each one let viser's event loop take the GIL for up to a switch
-    # interval (the profile in docs/app.md, "Capacity"); the sender writes what piled up as one message.
-    outbox: queue.SimpleQueue = queue.SimpleQueue()
-
-    def sender() -> None:
-        while (first := outbox.get()) is not None:
-            batch = [first]
-            with contextlib.suppress(queue.Empty):
-                while len(batch) < 256:
-                    batch.append(outbox.get_nowait())
-            if None in batch:
-                batch = batch[: batch.index(None)]
-                send(("batch", batch))
-                return
-            send(("batch", batch))
-
-    threading.Thread(target=sender, name="worker-sender", daemon=True).start()
-    store = Store(database_url)
-    local = LocalHunts(
-        store,
-        on_done=lambda p, i: outbox.put(("done", p, i)),
-        on_hud=lambda p, hud: outbox.put(("hud", p, hud)),
-    )
-    calls = concurrent.futures.ThreadPoolExecutor(4, thread_name_prefix="worker-call")
-
-    def answer(call_id: int, method: str, args: tuple) -> None:
-        try:
-            send(("ret", call_id, True, getattr(local, method)(*args)))
-        except Exception as exc:  # the app re-raises it; ValueError keeps its type (a 4xx)
-            kind = "ValueError" if isinstance(exc, ValueError) else type(exc).__name__
-            send(("ret", call_id, False, (kind, str(exc))))
-
-    send(("ready", local.port))
-    reason = "stopped"
-    try:
-        while True:
-            try:
-                message = conn.recv()
-            except (EOFError, OSError):
-                reason = "crashed"  # the app died without closing us (kill -9): as its own recovery says
-                break
-            kind = message[0]
-            if kind == "keys":
-                with contextlib.suppress(Exception):
-                    local.keys(*message[1:])
-            elif kind == "call":
-                calls.submit(answer, *message[1:])
-            elif kind == "close":
-                break
-    finally:
-        calls.shutdown(wait=True)
-        local.close(reason)  # running hunts end, their rows committed
-        outbox.put(None)  # the sender sends what is left, then stops
-        store.close()
-        with contextlib.suppress(OSError):
-            conn.close()
-
-
-class WorkerProcess:
-    """The app's end of one worker process."""
-
-    def __init__(
-        self,
-        slot: int,
-        database_url: str,
-        name: str,
-        on_hud: Callable[[str, dict[str, Any]], None],
-        on_done: Callable[[str, int], None],
-        on_death: Callable[[WorkerProcess], None],
-    ) -> None:
-        self.slot = slot
-        self.name = name
-        self._on_hud, self._on_done, self._on_death = on_hud, on_done, on_death
-        ctx = multiprocessing.get_context("spawn")  # never fork a process with threads
-        self._conn, child = ctx.Pipe(duplex=True)
-        self.process = ctx.Process(
-            target=worker_main, args=(child, database_url, name), name=name, daemon=True
-        )
-        self._send_lock = threading.Lock()
-        self._pending: dict[int, concurrent.futures.Future] = {}
-        self._ids = itertools.count()
-        self._ready = threading.Event()
-        self.port: int | None = None
-        self.alive = True
-        self.closing = False
-        self.process.start()
-        child.close()
-        self._reader = threading.Thread(target=self._read, name=f"{name}-reader", daemon=True)
-        self._reader.start()
-
-    def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> bool:
-        return self._ready.wait(timeout_s) and self.alive
-
-    def _send(self, message: tuple) -> None:
-        with self._send_lock:
-            self._conn.send(message)
-
-    def call(self, method: str, *args: Any, timeout_s: float = CALL_TIMEOUT_S) -> Any:
-        if not self.wait_ready():
-            raise HuntsUnavailable(f"hunt worker {self.name} is not running")
-        future: concurrent.futures.Future = concurrent.futures.Future()
-        call_id = next(self._ids)
-        self._pending[call_id] = future
-        try:
-            self._send(("call", call_id, method, args))
-        except (OSError, EOFError):
-            self._pending.pop(call_id, None)
-            raise HuntsUnavailable(f"hunt worker {self.name} is gone") from None
-        return future.result(timeout=timeout_s)
-
-    def keys(self, participant_id: str, forward: int, turn: int) -> None:
-        if self.alive and self._ready.is_set():
-            with contextlib.suppress(OSError, EOFError):
-                self._send(("keys", participant_id, forward, turn))
-
-    def _read(self) -> None:
-        while True:
-            try:
-                message = self._conn.recv()
-            except (EOFError, OSError):
-                break
-            except Exception:
-                log.exception("hunt worker %s: a message could not be read", self.name)
-                continue
-            for item in message[1] if message[0] == "batch" else (message,):
-                self._handle(item)
-        self._gone()
-
-    def _handle(self, message: tuple) -> None:
-        kind = message[0]
-        try:
-            if kind == "hud":
-                self._on_hud(message[1], message[2])
-            elif kind == "done":
-                self._on_done(message[1], message[2])
-            elif kind == "ret":
-                future = self._pending.pop(message[1], None)
-                if future is not None:
-                    if message[2]:
-                        future.set_result(message[3])
-                    else:
-                        kind_name, text = message[3]
-                        error = (
-                            ValueError(text)
-                            if kind_name == "ValueError"
-                            else RuntimeError(f"hunt worker {self.name}: {kind_name}: {text}")
-                        )
-                        future.set_exception(error)
-            elif kind == "ready":
-                self.port = message[1]
-                self._ready.set()
-        except Exception:
-            log.exception("hunt worker %s: handling %r failed", self.name, kind)
-
-    def _gone(self) -> None:
-        self.alive = False
-        self._ready.set()  # wake anyone waiting: they see alive = False
-        for future in list(self._pending.values()):
-            future.set_exception(HuntsUnavailable(f"hunt worker {self.name} stopped"))
-        self._pending.clear()
-        with contextlib.suppress(Exception):
-            self.process.join(timeout=5)
-        if not self.closing:
-            self._on_death(self)
-
-    def close(self, timeout_s: float = 15.0) -> None:
-        """Stop the worker: its running hunts end `stopped` with their rows committed."""
-        self.closing = True
-        with contextlib.suppress(OSError, EOFError):
-            self._send(("close",))
-        self.process.join(timeout_s)
-        if self.process.is_alive():
-            self.process.kill()
-            self.process.join(5)
-        self._reader.join(timeout=5)
-        with contextlib.suppress(OSError):
-            self._conn.close()
-
-
-# -- what the routes use -----------------------------------------------------------------------------
+RESTART_DELAY_S = (1.0, 30.0)  # first delay, cap (doubling while restarts fail)
 
 
 class Hunts:
@@ -393,18 +66,14 @@ class Hunts:
 
     def __init__(
         self,
-        store: Any,
+        store: Store,
         database_url: str,
         *,
         workers: int,
         on_done: Callable[[str, int], None],
-        on_lost: Callable[[str, Any], None],
+        on_lost: Callable[[str, ActiveTrialSpec], None],
         name: str = "",
     ) -> None:
-        from sqlalchemy.engine import make_url
-
-        from app.store.engine import is_memory_sqlite
-
         if workers and is_memory_sqlite(make_url(database_url)):
             log.warning("an in-memory SQLite store cannot be shared with worker processes: hunts run here")
             workers = 0
@@ -419,7 +88,7 @@ class Hunts:
         if not workers:
             self._local = LocalHunts(store, on_done=self._done, on_hud=self._hud)
         self._where: dict[str, WorkerProcess | LocalHunts] = {}  # participant → who holds their hunt
-        self._running: dict[str, Any] = {}  # participant → spec of their running hunt
+        self._running: dict[str, ActiveTrialSpec] = {}  # participant → spec of their running hunt
         self._last_hud: dict[str, dict[str, Any]] = {}
         self._listeners: dict[str, list[HudListener]] = {}
         self._closed = False
@@ -430,7 +99,7 @@ class Hunts:
         return len(self._slots)
 
     @property
-    def local_hub(self) -> Any:
+    def local_hub(self) -> ParticipantHub | None:
         """The in-process hub when `workers=0` (tests look inside it), else None."""
         return None if self._local is None else self._local.hub
 
@@ -559,7 +228,7 @@ class Hunts:
             self._restart_delay_s[slot] = min(2 * delay, RESTART_DELAY_S[1])
 
     # -- what the routes call ---------------------------------------------------------------------------
-    def start(self, spec: Any) -> dict[str, Any]:
+    def start(self, spec: ActiveTrialSpec) -> dict[str, Any]:
         """Start (or find running) the participant's hunt for `spec`; its first HUD."""
         participant = spec.participant_id
         holder = self._holder(participant, assign=True)

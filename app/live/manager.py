@@ -35,13 +35,14 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import viser
 
 from app.live.scene import ObserverScene
 from app.live.watch import LaneSpec, RunSpec, WatchRun
+from app.store import EpisodeSink, Store
 from sim.episode import Episode
+from strategies.base import Strategy
 
 
 class TooManyRuns(RuntimeError):
@@ -81,7 +82,7 @@ def _quiet_viser_server() -> viser.ViserServer:
     return server
 
 
-def _strategy_for(spec: LaneSpec) -> Any:
+def _strategy_for(spec: LaneSpec) -> Strategy:
     from strategies.base import ReplayStrategy
     from strategies.registry import make_strategy
 
@@ -93,11 +94,11 @@ def _strategy_for(spec: LaneSpec) -> Any:
 class RunManager:
     def __init__(
         self,
-        store: Any,
+        store: Store | None,
         *,
         max_runs: int = 4,
         run_id_prefix: str = "",
-        make_strategy: Callable[[LaneSpec], Any] | None = None,
+        make_strategy: Callable[[LaneSpec], Strategy] | None = None,
         limits: AnonymousLimits | None = None,
         clock: Callable[[], float] = time.monotonic,
     ):
@@ -249,7 +250,9 @@ class RunManager:
                 entry.server.stop()
         return True
 
-    def _open_session(self, spec: RunSpec, seed: int, source: str) -> tuple[str | None, Callable[[int], Any]]:
+    def _open_session(
+        self, spec: RunSpec, seed: int, source: str
+    ) -> tuple[str | None, Callable[[int], EpisodeSink | None]]:
         if self._store is None:
             return None, lambda _i: None
         meta = {

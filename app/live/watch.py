@@ -38,6 +38,7 @@ from sim.interface import Classify, Observe
 from sim.log import EpisodeLog, end_row, header_row, step_row
 from sim.metrics import ETA_MIN_D_M, MetricsAccumulator
 from sim.world import Scenario
+from strategies.base import Strategy
 
 TICK_HZ = 20.0
 SPEEDS: Mapping[str, float | None] = {"1x": 1.0, "4x": 4.0, "16x": 16.0, "max": None}
@@ -83,7 +84,7 @@ class _Sink(Protocol):
 class Lane:
     """One strategy's episode. `start` resets it; `step` advances it one step (no-op once done)."""
 
-    def __init__(self, spec: LaneSpec, run: RunSpec, make_strategy: Callable[[LaneSpec], Any]) -> None:
+    def __init__(self, spec: LaneSpec, run: RunSpec, make_strategy: Callable[[LaneSpec], Strategy]) -> None:
         self.spec = spec
         self._run = run
         self._make_strategy = make_strategy
@@ -220,7 +221,7 @@ class WatchRun:
         spec: RunSpec,
         scene: ObserverScene,
         *,
-        make_strategy: Callable[[LaneSpec], Any],
+        make_strategy: Callable[[LaneSpec], Strategy],
         open_session: Callable[[RunSpec, int], tuple[str | None, Callable[[int], _Sink | None]]],
         finish_session: Callable[[str], None] = lambda _sid: None,
         tick_hz: float = TICK_HZ,
