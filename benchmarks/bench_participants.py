@@ -9,9 +9,10 @@ server of app/live/participants.py behind the relay, an SQLite store taking ever
 - drive: for each N in --participants (one fresh server each, side by side in one run), a study uploaded
   through the admin API (`protocol()`: consent, one passive test trial, one fogged active trial of
   --seconds); N participants enter and answer over HTTP, start the hunt, then a separate client process
-  (one asyncio loop, 2N sockets, so that its decoding does not compete with the server for the GIL)
-  opens for each the viser relay (a ViewerCameraMessage first, as the browser does) and the app socket,
-  sends `keys` at 20 Hz (a seeded random walk) and reads the HUD until the hunt ends.
+  (`participant_clients.py`: one asyncio loop, 2N sockets, so that its decoding does not compete with
+  the server for the GIL) opens for each the viser relay (a ViewerCameraMessage first, as the browser
+  does) and the app socket, sends `keys` at 20 Hz (a seeded random walk) and reads the HUD until the
+  hunt ends.
   Server: the 30 Hz frame loop's duration (`hub.frame_times_s`) p50/p95/p99/max over the steady window
   (all hunts running, from 2 s after the last one started to 1 s before the first one ends), the CPU of
   this process, each hunt's wall time from its start to its end (the first step is taken at the start,
@@ -19,25 +20,15 @@ server of app/live/participants.py behind the relay, an SQLite store taking ever
   camera message per participant per second, HUD messages per second, the longest gap between frames
   (> 200 ms counts as a drop), sockets closed early, errors. Store: each participant's passive trial and
   episode (end "time_up", horizon/dt steps).
-- keys: Chromium (Playwright) on the shipped `demo` study, walked to the hunt through the page's own API
-  calls, Space to start; ArrowLeft held 300 ms, then 700 ms released, --presses times; the time from the
-  page's key-down stamp (`performance.timeOrigin + event.timeStamp`) to the arrival, in Python, of the
-  first viser frame whose camera position or look-at differs from the previous one. Twice: with the 3D
-  view shown (software WebGL shares the page's main thread) and hidden (`display: none`), each split
-  into key-down to the page's handler (a capture listener's `performance.now()`) and handler to frame.
-  The demo hunt
-  lasts 30 s, so each mode takes as many participants as it needs. The arrival time includes
-  Playwright's event delivery to Python; it is estimated from console messages (page clock at
-  `console.log` to Python's clock at the event) and reported beside the latency, not subtracted.
+- keys: `bench_key_latency.py` (its docstring), after the drive rounds, --presses times per view mode
+  (0 skips it).
 """
 
 from __future__ import annotations
 
 import argparse
-import asyncio
 import concurrent.futures
 import contextlib
-import dataclasses
 import json
 import multiprocessing
 import os
@@ -45,7 +36,6 @@ import statistics
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -54,19 +44,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.app.viser_probe import (  # noqa: E402
-    DEFAULT_CAMERA,
-    VISER_SUBPROTOCOL,
-    camera_message,
-    decode_frame,
-    encode_client_message,
-)
+from benchmarks.bench_key_latency import browser_round, report_keys  # noqa: E402
+from benchmarks.participant_clients import ClientRecord, ClientSpec, run_clients  # noqa: E402
+from benchmarks.participants_common import ADMIN_TOKEN  # noqa: E402
 
 STUDY = "bench"
-ADMIN_TOKEN = "bench-token-" + "x" * 20
-KEYS_HZ = 20.0
 DROP_GAP_S = 0.2
-CAMERA_TYPES = ("SetCameraPositionMessage", "SetCameraLookAtMessage")
 
 
 def protocol(horizon_s: float) -> dict[str, Any]:
@@ -84,16 +67,6 @@ def protocol(horizon_s: float) -> dict[str, Any]:
     }
 
 
-def key_walk(rng: np.random.Generator, n: int, p_change: float = 0.1) -> list[tuple[int, int]]:
-    """`n` successive (forward, turn) key states: each tick keeps the last with probability 1 - p_change."""
-    keys, state = [], (1, 0)
-    for _ in range(n):
-        if rng.random() < p_change:
-            state = (int(rng.integers(-1, 2)), int(rng.integers(-1, 2)))
-        keys.append(state)
-    return keys
-
-
 def percentiles_ms(values_s: list[float]) -> dict[str, float]:
     if not values_s:
         return {k: float("nan") for k in ("p50_ms", "p95_ms", "p99_ms", "max_ms")}
@@ -104,145 +77,6 @@ def percentiles_ms(values_s: list[float]) -> dict[str, float]:
         "p99_ms": float(np.percentile(a, 99)),
         "max_ms": float(a.max()),
     }
-
-
-# --------------------------------------------------------------------------------------------------
-# The client process: one asyncio loop, two sockets per participant.
-
-
-@dataclass(frozen=True)
-class ClientSpec:
-    ws_url: str
-    origin: str
-    study: str
-    cookies: tuple[str, ...]
-    viser_paths: tuple[str, ...]
-    horizon_s: float
-    seed: int
-
-
-@dataclass
-class ClientRecord:
-    """What one headless participant saw (times: time.monotonic(), the same clock in both processes)."""
-
-    frame_t: list[float] = field(default_factory=list)
-    camera_frame_t: list[float] = field(default_factory=list)
-    hud_t: list[float] = field(default_factory=list)
-    moving: list[tuple[float, bool]] = field(default_factory=list)  # (time, a key held from then on)
-    keys_sent: int = 0
-    ended: str | None = None
-    viser_closed_early: bool = False
-    app_closed_early: bool = False
-    errors: list[str] = field(default_factory=list)
-
-
-async def _one_participant(spec: ClientSpec, i: int, deadline: float) -> ClientRecord:
-    from websockets.asyncio.client import connect
-    from websockets.exceptions import ConnectionClosed
-
-    rec = ClientRecord()
-    headers = {"Cookie": spec.cookies[i]}
-    cam = DEFAULT_CAMERA
-    viser = await connect(
-        spec.ws_url + spec.viser_paths[i],
-        subprotocols=[VISER_SUBPROTOCOL],  # type: ignore[list-item]
-        origin=spec.origin,  # type: ignore[arg-type]
-        additional_headers=headers,
-        max_size=None,
-        compression=None,
-    )
-    first = camera_message(
-        cam.position, cam.look_at, cam.up, cam.fov, cam.aspect, image_height=cam.image_height
-    )
-    await viser.send(encode_client_message(first))
-    app = await connect(
-        f"{spec.ws_url}/ws/study/{spec.study}",
-        origin=spec.origin,  # type: ignore[arg-type]
-        additional_headers=headers,
-        compression=None,
-    )
-    done = asyncio.Event()
-
-    async def read_viser() -> None:
-        try:
-            async for frame in viser:
-                t = time.monotonic()
-                rec.frame_t.append(t)
-                try:
-                    if any(m.get("type") in CAMERA_TYPES for m in decode_frame(frame).messages):
-                        rec.camera_frame_t.append(t)
-                except ValueError as e:
-                    rec.errors.append(f"viser frame: {e}")
-        except ConnectionClosed:
-            pass
-        if not done.is_set():
-            rec.viser_closed_early = True
-
-    async def read_app() -> None:
-        try:
-            async for text in app:
-                rec.hud_t.append(time.monotonic())
-                message = json.loads(text)
-                if message.get("type") == "error":
-                    rec.errors.append(f"app: {message.get('detail')}")
-                if message.get("ended"):
-                    rec.ended = message["ended"]
-                    done.set()
-                    return
-        except ConnectionClosed:
-            pass
-        if not done.is_set():
-            rec.app_closed_early = True
-            done.set()
-
-    async def send_keys() -> None:
-        rng = np.random.default_rng([spec.seed, i])
-        period = 1.0 / KEYS_HZ
-        walk = key_walk(rng, int((2 * spec.horizon_s + 30) * KEYS_HZ))
-        t_next = time.monotonic()
-        for forward, turn in walk:
-            if done.is_set():
-                return
-            try:
-                await app.send(json.dumps({"type": "keys", "forward": forward, "turn": turn}))
-            except ConnectionClosed:
-                return
-            moving = (forward, turn) != (0, 0)
-            if not rec.moving or rec.moving[-1][1] != moving:
-                rec.moving.append((time.monotonic(), moving))
-            rec.keys_sent += 1
-            t_next += period
-            await asyncio.sleep(max(t_next - time.monotonic(), 0.0))
-
-    tasks = [asyncio.create_task(c()) for c in (read_viser, read_app, send_keys)]
-    try:
-        await asyncio.wait_for(done.wait(), max(deadline - time.monotonic(), 0.1))
-    except TimeoutError:
-        rec.errors.append("the hunt did not end before the client's deadline")
-    done.set()
-    await asyncio.sleep(0.2)
-    await app.close()
-    await viser.close()
-    for t in tasks:
-        t.cancel()
-    await asyncio.gather(*tasks, return_exceptions=True)
-    return rec
-
-
-async def _all_participants(spec: ClientSpec) -> list[ClientRecord]:
-    deadline = time.monotonic() + 2 * spec.horizon_s + 30  # as drive_round's limit
-    return list(
-        await asyncio.gather(*(_one_participant(spec, i, deadline) for i in range(len(spec.cookies))))
-    )
-
-
-def run_clients(spec: ClientSpec) -> dict[str, Any]:
-    """The client process's entry point: every participant's record and the process's CPU."""
-    cpu0, wall0 = time.process_time(), time.monotonic()
-    records = asyncio.run(_all_participants(spec))
-    cpu, wall = time.process_time() - cpu0, time.monotonic() - wall0
-    # plain dicts: the class lives in `__mp_main__` here when the benchmark runs as a script
-    return {"records": [dataclasses.asdict(r) for r in records], "cpu_percent_of_a_core": 100 * cpu / wall}
 
 
 # --------------------------------------------------------------------------------------------------
@@ -574,175 +408,6 @@ def summarise_round(
 
 
 # --------------------------------------------------------------------------------------------------
-# Key-to-frame latency in Chromium.
-
-KEYDOWN_STAMP_JS = """() => {
-  window.__kd = [];
-  window.addEventListener('keydown', (e) => {
-    if (e.key !== 'ArrowLeft' || e.repeat) return;
-    const handled = performance.timeOrigin + performance.now();
-    window.__kd.push([performance.timeOrigin + e.timeStamp, handled]);
-    console.log('bench-kd ' + handled);
-  }, true);
-}"""
-
-WALK_JS = """async () => {
-  const api = async (p, b) => {
-    for (;;) {  // the server paces active training: a 425 says how long to wait
-      const r = await fetch('/api/study/demo' + p, {method: b === undefined ? 'GET' : 'POST',
-        headers: {'Content-Type': 'application/json'},
-        body: b === undefined ? undefined : JSON.stringify(b)});
-      if (r.status !== 425) return r.json();
-      await new Promise((ok) => setTimeout(ok, Number(r.headers.get('Retry-After-Ms'))));
-    }
-  };
-  let v = await api('/view');
-  while (v.kind !== 'active') {
-    if (v.kind === 'instructions') v = await api('/advance', {step: v.step});
-    else if (v.kind === 'device') v = (await api('/device', {step: v.step, renderer: 'bench', width_px: 1280,
-      height_px: 800, fps: 60, key: ' '})).view;
-    else if (v.kind === 'attention') v = await api('/attention', {step: v.step, option: 0});
-    else if (v.kind === 'passive') {
-      const t = await api('/passive/next', {});
-      await api('/passive/answer', {id: t.id, response: 'left', rt_ms: 300, timed_out: false});
-      v = await api('/view');
-    } else if (v.kind === 'active_training') v = await api('/advance', {step: v.step, trial: v.trial});
-    else throw new Error('unexpected step ' + v.kind);
-  }
-  return v.horizon_s;
-}"""
-
-
-def camera_changes(payload: bytes, last: dict[str, Any]) -> bool:
-    """True if this viser frame moves the camera (a position or look-at unlike the last one seen)."""
-    moved = False
-    for m in decode_frame(payload).messages:
-        kind = m.get("type")
-        if kind not in CAMERA_TYPES:
-            continue
-        value = tuple(np.round(np.asarray(m.get("position", m.get("look_at")), dtype=float).ravel(), 6))
-        if kind in last and last[kind] != value:
-            moved = True
-        last[kind] = value
-    return moved
-
-
-def latencies_ms(keydown_ms: list[float], moves_s: list[float]) -> list[float]:
-    """For each key-down (ms since the epoch), the delay to the first camera move after it (ms)."""
-    out = []
-    moves = sorted(moves_s)
-    for kd in keydown_ms:
-        after = [m * 1e3 - kd for m in moves if m * 1e3 > kd]
-        if after:
-            out.append(after[0])
-    return out
-
-
-def browser_latency(server: Any, presses: int, hide_view: bool, first_pid: int) -> dict[str, Any]:
-    from playwright.sync_api import sync_playwright
-
-    from tests.e2e.conftest import CHROMIUM, CHROMIUM_ARGS
-
-    lat: list[float] = []
-    delivery_ms: list[float] = []
-    queued: list[float] = []
-    after_handler: list[float] = []
-    hunts = 0
-    unmatched = 0
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
-        try:
-            while len(lat) < presses and hunts < 2 + presses // 10:
-                hunts += 1
-                context = browser.new_context(viewport={"width": 1280, "height": 800})
-                page = context.new_page()
-                moves: list[float] = []
-                last: dict[str, Any] = {}
-
-                def on_socket(ws, moves=moves, last=last):
-                    if not ws.url.endswith("/viser"):
-                        return
-
-                    def on_frame(payload, moves=moves, last=last):
-                        t = time.time()
-                        if isinstance(payload, bytes) and camera_changes(payload, last):
-                            moves.append(t)
-
-                    ws.on("framereceived", on_frame)
-
-                def on_console(msg, out=delivery_ms):
-                    t = time.time()
-                    if msg.text.startswith("bench-kd "):
-                        out.append(t * 1e3 - float(msg.text.split()[1]))
-
-                page.on("websocket", on_socket)
-                page.on("console", on_console)
-                page.goto(f"{server.url}/study/demo?pid=K{first_pid + hunts:02d}")
-                page.wait_for_selector("#agree")
-                page.click("#agree")
-                page.wait_for_selector("#agree", state="detached")  # entered: the page shows the next step
-                horizon_s = page.evaluate(WALK_JS)
-                page.reload()
-                page.wait_for_selector("#start-hunt", timeout=30_000)
-                page.evaluate(KEYDOWN_STAMP_JS)
-                page.keyboard.press("Space")
-                t_start = time.monotonic()
-                page.wait_for_function(
-                    "() => document.querySelector('#view-hint').hidden", timeout=60_000, polling=100
-                )
-                if hide_view:
-                    page.evaluate("document.getElementById('view').style.display = 'none'")
-                page.wait_for_timeout(1000)
-                while len(lat) < presses:
-                    if time.monotonic() - t_start > horizon_s - 2.5:
-                        break
-                    page.keyboard.down("ArrowLeft")
-                    page.wait_for_timeout(300)
-                    page.keyboard.up("ArrowLeft")
-                    page.wait_for_timeout(700)
-                    stamps = page.evaluate("window.__kd.splice(0)")
-                    got = latencies_ms([kd for kd, _ in stamps], moves)
-                    unmatched += len(stamps) - len(got)
-                    lat.extend(got)
-                    # the part before the page's handlers ran (its main thread busy) and after
-                    queued.extend(h - kd for kd, h in stamps)
-                    after_handler.extend(latencies_ms([h for _, h in stamps], moves))
-                context.close()
-        finally:
-            browser.close()
-    return {
-        "view": "hidden" if hide_view else "shown",
-        "presses": len(lat),
-        "hunts": hunts,
-        "unmatched_presses": unmatched,
-        "p50_ms": float(np.percentile(lat, 50)) if lat else float("nan"),
-        "p95_ms": float(np.percentile(lat, 95)) if lat else float("nan"),
-        "max_ms": max(lat) if lat else float("nan"),
-        "latencies_ms": lat,
-        "keydown_to_handler_p50_ms": statistics.median(queued) if queued else float("nan"),
-        "keydown_to_handler_p95_ms": float(np.percentile(queued, 95)) if queued else float("nan"),
-        "handler_to_frame_p50_ms": statistics.median(after_handler) if after_handler else float("nan"),
-        "handler_to_frame_p95_ms": float(np.percentile(after_handler, 95)) if after_handler else float("nan"),
-        "event_delivery_p50_ms": statistics.median(delivery_ms) if delivery_ms else float("nan"),
-        "event_delivery_max_ms": max(delivery_ms) if delivery_ms else float("nan"),
-        "loadavg_1min": os.getloadavg()[0],
-    }
-
-
-def browser_round(presses: int) -> list[dict[str, Any]]:
-    from app.web.settings import Settings
-    from tests.app.web.server import LiveServer
-
-    with tempfile.TemporaryDirectory() as tmp:
-        server = LiveServer(Settings(data_dir=Path(tmp), admin_token=ADMIN_TOKEN)).start()
-        try:
-            time.sleep(3)
-            return [browser_latency(server, presses, hide, 10 * k) for k, hide in enumerate((False, True))]
-        finally:
-            server.stop()
-
-
-# --------------------------------------------------------------------------------------------------
 
 
 def _fmt(values: list[float], spec: str = ".1f") -> str:
@@ -827,23 +492,7 @@ def report(result: dict[str, Any]) -> str:
                     f"{t['function']} {1e3 * t['cum_s'] / max(p['frames'], 1):.2f}" for t in p["top"][:10]
                 )
             )
-    if result["keys"]:
-        lines.append(
-            "keys: Chromium, demo study, ArrowLeft key-down (the page's event stamp) to the arrival in "
-            "Python of the first viser frame with the moved camera"
-        )
-        for k in result["keys"]:
-            lines.append(
-                f"  view {k['view']:>6}: p50 {k['p50_ms']:.1f} ms, p95 {k['p95_ms']:.1f} ms, "
-                f"max {k['max_ms']:.1f}, over {k['presses']} presses ({k['hunts']} hunts, "
-                f"{k['unmatched_presses']} presses without a move); of which key-down to the page's "
-                f"handler p50 {k['keydown_to_handler_p50_ms']:.1f} / p95 "
-                f"{k['keydown_to_handler_p95_ms']:.1f} ms, handler to frame p50 "
-                f"{k['handler_to_frame_p50_ms']:.1f} / p95 "
-                f"{k['handler_to_frame_p95_ms']:.1f} ms; Playwright event delivery p50 "
-                f"{k['event_delivery_p50_ms']:.1f} ms (max {k['event_delivery_max_ms']:.1f}), included; "
-                f"load {k['loadavg_1min']:.1f}"
-            )
+    lines.extend(report_keys(result["keys"]))
     return "\n".join(lines)
 
 

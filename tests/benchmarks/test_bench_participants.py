@@ -1,31 +1,12 @@
-"""bench_participants.py's setup: its study protocol, the key walk, the latency matching, the camera-move
-detection, and one tiny round of headless participants through the real server (no timing asserted)."""
+"""bench_participants.py's setup: its study protocol, its summaries, and one tiny round of headless
+participants through the real server (no timing asserted)."""
 
 from __future__ import annotations
 
-import itertools
-
-import msgpack
 import numpy as np
-import zstandard
 
 from app.study.protocol import parse_protocol
-from benchmarks.bench_participants import (
-    camera_changes,
-    drive_round,
-    key_walk,
-    latencies_ms,
-    moving_spans,
-    percentiles_ms,
-    protocol,
-)
-
-
-def _frame(messages: list[dict]) -> bytes:
-    """A server -> client viser frame (tests/app/viser_probe.py: the wire layout), no binary buffers."""
-    inner = msgpack.packb({"messages": messages, "timestampSec": 0.0, "binaryBufferLengths": []})
-    packed = zstandard.ZstdCompressor(level=1).compress(inner)
-    return len(inner).to_bytes(8, "little") + len(packed).to_bytes(8, "little") + packed
+from benchmarks.bench_participants import drive_round, moving_spans, percentiles_ms, protocol
 
 
 def test_the_study_is_a_valid_protocol_with_one_fogged_hunt_of_the_horizon():
@@ -35,35 +16,6 @@ def test_the_study_is_a_valid_protocol_with_one_fogged_hunt_of_the_horizon():
     (trial,) = parsed.steps[2].conditions
     assert trial.condition == "fog" and trial.horizon_s == 42.0
     assert parsed.steps[1].trials == 1
-
-
-def test_key_walk_is_seeded_within_the_key_range_and_changes_sometimes():
-    a = key_walk(np.random.default_rng([1, 0]), 2000)
-    assert a == key_walk(np.random.default_rng([1, 0]), 2000)
-    assert a != key_walk(np.random.default_rng([1, 1]), 2000)
-    assert {f for f, _ in a} <= {-1, 0, 1} and {t for _, t in a} <= {-1, 0, 1}
-    changes = sum(x != y for x, y in itertools.pairwise(a))
-    assert 120 < changes < 240  # p_change 0.1, and a redraw repeats the state 1 time in 9: ~178
-
-
-def test_latency_is_to_the_first_move_after_each_key_down():
-    moves_s = [10.000, 10.020, 11.030, 11.050]
-    assert latencies_ms([9_990.0, 11_000.0, 12_000.0], moves_s) == [
-        (10.000 * 1e3) - 9_990.0,
-        (11.030 * 1e3) - 11_000.0,
-    ]
-
-
-def test_a_camera_move_is_a_value_unlike_the_last_one():
-    last: dict = {}
-    look = {"type": "SetCameraLookAtMessage", "look_at": [1.0, 0.0, 1.6], "initial": False}
-    pos = {"type": "SetCameraPositionMessage", "position": [0.0, 0.0, 1.6], "initial": False}
-    assert not camera_changes(_frame([pos, look]), last)  # the first values: nothing to compare with
-    assert not camera_changes(_frame([pos, look]), last)  # re-asserted: no move
-    assert not camera_changes(
-        _frame([{"type": "SetPositionMessage", "name": "/x", "position": [5, 5, 5]}]), last
-    )
-    assert camera_changes(_frame([pos, {**look, "look_at": [0.9, 0.1, 1.6]}]), last)
 
 
 def test_percentiles_are_in_ms_and_empty_is_nan():
