@@ -1,5 +1,4 @@
-"""Key-to-frame latency in Chromium: a key press in the participant's page to the viser frame that moves
-their camera.
+"""Key-to-frame latency in Chromium: a participant's key press to the viser frame that moves the camera.
 
     python benchmarks/bench_key_latency.py [--presses 40] [--json FILE]
 
