@@ -2,7 +2,7 @@
 
     python -m benchmarks.bench_budget [--seeds 7] [--time-limit 2] [--highs-cap 60] [--json out.json]
 
-Instances (issue 9's speed target): 30 targets and the agent at uniform random points of a 10 m × 10 m room,
+Instances (the speed target's size): 30 targets and the agent at uniform random points of a 10 m × 10 m room,
 straight-line distances (no obstacles: the solver's difficulty is the same), R = 30, n = 4, weights the
 `BudgetInstance` defaults (w_B = 1, w_D = 0.01 /m, w_J = 0.01 /feature). Values v_i(k) from
 `strategies.planning.values.information_values` on a naive-Bayes model of the passive task's 4 binary

@@ -9,7 +9,7 @@ are timed one after another: `replay_episode` for every episode (rebuilding the 
 `fit_adaptive` (default K grid and proposals) and `fit_forward` on the replayed episodes. Wall-clock and
 process CPU time are both reported: the machine is shared, and CPU time is the steadier figure.
 
-Target (issue 10): fitting AdaptiveSwitch to the 18 episodes <= 60 s on this 2-core machine. The fit is
+Target: fitting AdaptiveSwitch to the 18 episodes <= 60 s on this 2-core machine. The fit is
 single-process.
 """
 

@@ -1,4 +1,4 @@
-"""Cost of the passive fits (issue 10 item 1): tables, fitting per participant, and the whole recovery.
+"""Cost of the passive fits: tables, fitting per participant, and the whole recovery.
 
     python -m benchmarks.bench_fit_passive [--repeats 5] [--agents 50] [--out bench_fit_passive.json]
 
@@ -9,7 +9,7 @@
 3. `treasurehunt fit recover passive --agents N` end to end (simulate 2N agents, write 2N logs, read them
    back, fit, write tables and figures), in-process, `--recover-repeats` times.
 
-Target (issue 10): recovery of 50 agents <= 10 min on this 2-core machine. The machine is shared by
+Target: recovery of 50 agents <= 10 min on this 2-core machine. The machine is shared by
 other jobs: read the medians and the CPU time beside the wall time.
 """
 

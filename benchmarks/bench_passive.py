@@ -13,7 +13,7 @@ CategoricalNB is shown twice: its public ``predict`` (what a user calls; most of
 input validation) and "CategoricalNB compute", its own computation alone (``_joint_log_likelihood`` and the
 argmax, which skip the validation), so the ratio is not read as arithmetic alone.
 
-Targets (issue 3): <= 10 µs per single decision at n = 6, >= 10x faster than CategoricalNB.predict on one
+Targets: <= 10 µs per single decision at n = 6, >= 10x faster than CategoricalNB.predict on one
 row. The process is pinned to one core (the first it may use), like the other benchmarks; the machine is
 shared: read medians, and expect a few µs of jitter.
 """

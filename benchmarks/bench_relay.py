@@ -6,7 +6,7 @@ The app in this process (uvicorn on a loopback port, an SQLite store), one study
 watch run (lab-1, wall-follow). A participant hunts: a headless viser client on the study's socket through
 the relay (its camera report first, as the browser sends), counting the frames of their view. Beside it a
 thread GETs `/api/catalog` every 50 ms. Two windows of --seconds each: quiet, then bombed — --bombs
-frames of 15 MiB (a msgpack array of empty maps, issue 20's frame), alternately to `/ws/viser/<run>`
+frames of 15 MiB (a msgpack array of empty maps), alternately to `/ws/viser/<run>`
 (anonymous) and to the study's viser socket (a second participant's cookie), each on a fresh socket,
 spread over the window. Per window: the participant's frames per second and longest gap between frames,
 the GET's p50/p95/max; per bomb, the time from the end of sending to the close frame (and its code);

@@ -1,4 +1,4 @@
-"""Stuck robots (issue 19 item 4): every strategy on the generated pillar worlds and the shipped ones, full
+"""Stuck robots: every strategy on the generated pillar worlds and the shipped ones, full
 length, with the stuck detector of the conformance test (`tests/strategies/stuck.py`).
 
 Per episode: time in contact [s], collisions, the longest stretch without progress [s], targets found
@@ -6,7 +6,7 @@ and classified, and wall time [s]. Prints one row per episode and a median per s
 
     python -m benchmarks.bench_stuck --seeds 3 --jobs 2 --out benchmarks/results/bench_stuck.json
 
-Wall time side by side (issue 19: prm-explore within 3× the others' wall time per episode): `--warmup`
+Wall time side by side (the target: prm-explore within 3× the others' wall time per episode): `--warmup`
 runs every strategy once for 30 s in each worker before anything is timed (numba kernels loaded, OR-Tools
 and shapely imported: a first episode pays ~1 s for them), the episodes are interleaved strategy by
 strategy, and `--ratio-to S` prints each strategy's median wall time as a multiple of S's.
@@ -42,7 +42,7 @@ from tests.strategies.stuck import (
     stuck_report,
 )
 
-# Chosen before any run (issue 19), larger than the conformance worlds: 15 targets and 8 pillars.
+# Chosen before any run, larger than the conformance worlds: 15 targets and 8 pillars.
 LARGE_WORLDS = tuple(
     PillarWorld(seed=s, targets=15, rows=2, cols=3, width_m=20.0, height_m=20.0, pillars=8) for s in (4, 5, 6)
 )

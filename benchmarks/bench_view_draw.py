@@ -7,7 +7,7 @@ view), a target removed (it leaves), the walls redrawn (the depth rays moved: 40
 and flushed, and a whole hunt step (`Hunt.step`: the episode's step, its log row to an SQLite sink, the
 view's content and draw) of a fogged hunt on the shipped human-study world with keys changing at random.
 Medians and 95th percentiles of `--repeats` calls each, in ms. The figures in docs/app.md ("Measured")
-before the view's cuts of issue 18 were taken with the same calls on the code before them.
+before the view's cuts were taken with the same calls on the code before them.
 """
 
 from __future__ import annotations

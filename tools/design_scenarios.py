@@ -1,7 +1,7 @@
 """Writes the shipped scenarios in sim/scenarios/ (from the project root: python tools/design_scenarios.py).
 
 The maps of the paper's workspaces are not published, so these are designed to match their descriptions
-(DESIGN.md §2). Target positions are placed by a seeded uniform draw (seed fixed here, chosen once, never
+in the paper. Target positions are placed by a seeded uniform draw (seed fixed here, chosen once, never
 re-drawn to change a result) except the lab layouts, which follow the paper's prose by hand. Target ids
 `t01`… are shuffled by `sim.generate.scenario_dict` with its fixed `id_seed` (0), so in the robot worlds an
 id does not name its room; the lab layouts name their targets by object.

@@ -1,4 +1,4 @@
-"""What issue 16 asks of the store: 128-bit seeds kept whole, the passive trials' server clock, and a
+"""What the store keeps for participants: 128-bit seeds kept whole, the passive trials' server clock, and a
 participant's exclusion and withdrawal (deleted data, the record kept), on both backends."""
 
 from __future__ import annotations

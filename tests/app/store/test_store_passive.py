@@ -48,7 +48,9 @@ def test_the_log_is_the_sessions_cue_table_and_its_trials_in_stored_order(store,
     log = store.passive_log(session)
     assert log.trials == tuple(store.passive_trials(session))
     assert [t.id for t in log.trials] == ["t1-3", "t2-0", "t2-1"]
-    expected = passive_header(CUES, prior=0.4, session=session, participant=participant, study=study, group="750ms")
+    expected = passive_header(
+        CUES, prior=0.4, session=session, participant=participant, study=study, group="750ms"
+    )
     assert log.header == expected and log.header["schema"] == PASSIVE_SCHEMA
     write_passive_log(tmp_path / "p.jsonl", log.header, log.trials)
     back = read_passive_log(tmp_path / "p.jsonl")

@@ -1,5 +1,5 @@
-"""What a crash leaves open, closed at the next start (issue 20, item 2), and imports refused by content hash
-(item 7), on SQLite and PostgreSQL."""
+"""What a crash leaves open, closed at the next start, and imports refused by content hash, on SQLite and
+PostgreSQL."""
 
 from __future__ import annotations
 
