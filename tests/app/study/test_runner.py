@@ -64,7 +64,7 @@ def test_the_passive_test_deadline_is_the_groups_and_the_stimuli_are_the_partici
 def test_the_balance_counts_finished_and_recently_active_participants_not_abandoned_or_excluded(
     runner, monkeypatch
 ):
-    import app.store.store as store_module
+    import app.store.people as store_module  # update_participant stamps last_seen_at there
 
     now = store_module.utcnow
     store = runner._store
