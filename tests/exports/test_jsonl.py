@@ -45,7 +45,9 @@ def test_row_type_parses_only_the_lines_that_may_be_of_the_kind():
 
 def test_a_passive_log_is_written_as_the_store_gives_it(store, tmp_path):
     cues = [{"name": "colour", "values": ["blue", "orange"], "validity": 0.8}]
-    session = store.create_session("participant", "p", meta={"passive_cues": cues, "prior": 0.5, "group": "g"})
+    session = store.create_session(
+        "participant", "p", meta={"passive_cues": cues, "prior": 0.5, "group": "g"}
+    )
     log = store.passive_log(session)
     write_passive(tmp_path / "p.jsonl", log)
     assert read_passive_log(tmp_path / "p.jsonl").header == log.header
