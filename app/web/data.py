@@ -18,22 +18,86 @@ from __future__ import annotations
 import dataclasses
 import io
 import tempfile
-import zipfile
 from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, File, Form, HTTPException, Query, Request, UploadFile
+from fastapi import APIRouter, File, Form, HTTPException, Query, UploadFile
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import Response
+from pydantic import BaseModel, ConfigDict
 
-from app.store.records import DuplicateImport
+from app.store import DuplicateImport, SessionDetail, SessionSummary, Store
 from app.web.auth import AdminDep
-from app.web.settings import SettingsDep
+from app.web.deps import SettingsDep, StoreDep
+from app.web.downloads import JsonLinesResponse, ZipResponse, attachment, download, zip_bytes
+from app.web.errors import ERROR_RESPONSES
 
-router = APIRouter(prefix="/api/sessions")
+router = APIRouter(prefix="/api/sessions", responses=ERROR_RESPONSES)
 MAX_OFFSET = 10**12  # far beyond any store; an offset past 2**63 would overflow the databases' integers
 MAX_NAME_BYTES = 255  # a file name longer than this cannot be written on the usual file systems
+
+
+class _Record(BaseModel):
+    # a store record as JSON (app.store.records): a field the store adds later passes through
+    model_config = ConfigDict(extra="allow")
+
+
+class SessionOut(_Record):
+    id: str
+    kind: str  # watch, participant, batch, import, ... (app.store.models)
+    source: str  # lab, or anonymous (a /watch run started without the experimenter token)
+    label: str
+    created_at: str  # ISO 8601
+    finished_at: str | None
+    meta: dict[str, Any]
+    study_id: str | None
+    participant_id: str | None
+    n_episodes: int
+    n_steps: int
+    agents: list[str]  # distinct agent names, in episode order
+    scenario_ids: list[str]
+
+
+class MetricsOut(_Record):
+    """An episode's metrics (sim.metrics.Metrics), computed from its event log."""
+
+    n_targets: int
+    D_m: float
+    N_v: int
+    correct: int
+    features_correct: int
+    B_bits: float
+    J: int
+    eta_P: float | None
+    eta_B: float | None
+    eta_J: float | None
+    eta_v: float | None
+    time_s: float
+    collisions: int
+    contact_s: float
+    steps: int
+    refused: int
+    end_reason: str | None
+
+
+class EpisodeOut(_Record):
+    index: int
+    scenario_id: str
+    condition: str
+    seed: int
+    agent_name: str
+    steps: int
+    end_reason: str | None  # None while it runs, or when its log had no end row
+    metrics: MetricsOut
+
+
+class SessionDetailOut(_Record):
+    summary: SessionOut
+    episodes: list[EpisodeOut]
+
+
+class ImportedOut(BaseModel):
+    sessions: list[str]  # the new session ids
 
 
 def _plain(obj: Any) -> Any:
@@ -48,17 +112,17 @@ def _plain(obj: Any) -> Any:
     return obj
 
 
-def _detail_or_404(store: Any, session_id: str) -> Any:
+def _detail_or_404(store: Store, session_id: str) -> SessionDetail:
     try:
         return store.session_detail(session_id)
     except KeyError:
         raise HTTPException(404, f"no session {session_id!r}") from None
 
 
-@router.get("")
+@router.get("", response_model=list[SessionOut])
 async def list_sessions(
-    request: Request,
     _: AdminDep,
+    store: StoreDep,
     kind: str | None = Query(None, max_length=32),
     label: str | None = Query(None, max_length=200, pattern=r"^[^\x00]*$"),  # PostgreSQL text has no NUL
     since: datetime | None = None,
@@ -67,9 +131,7 @@ async def list_sessions(
     offset: int = Query(0, ge=0, le=MAX_OFFSET),
     source: Literal["lab", "anonymous", "all"] = "lab",
 ) -> list[dict[str, Any]]:
-    store = request.app.state.store
-
-    def rows_or_422() -> list[Any]:
+    def rows_or_422() -> list[SessionSummary]:
         try:
             return store.list_sessions(
                 source=None if source == "all" else source,
@@ -90,53 +152,47 @@ async def list_sessions(
     return out
 
 
-@router.get("/{session_id}")
-async def session_detail(request: Request, _: AdminDep, session_id: str) -> dict[str, Any]:
-    return _plain(await run_in_threadpool(_detail_or_404, request.app.state.store, session_id))
+@router.get("/{session_id}", response_model=SessionDetailOut)
+async def session_detail(_: AdminDep, store: StoreDep, session_id: str) -> dict[str, Any]:
+    return _plain(await run_in_threadpool(_detail_or_404, store, session_id))
 
 
-@router.get("/{session_id}/log.jsonl")
-async def session_log(request: Request, _: AdminDep, session_id: str) -> Response:
-    store = request.app.state.store
+@router.get(
+    "/{session_id}/log.jsonl",
+    response_class=JsonLinesResponse,
+    responses=download(JsonLinesResponse, "the session's event log, as `treasurehunt export` writes it"),
+)
+async def session_log(_: AdminDep, store: StoreDep, session_id: str) -> JsonLinesResponse:
     await run_in_threadpool(_detail_or_404, store, session_id)
     out = io.StringIO()
     await run_in_threadpool(store.export_jsonl, session_id, out)
-    return Response(
-        out.getvalue(),
-        media_type="application/x-ndjson",
-        headers={"Content-Disposition": f'attachment; filename="session-{session_id}.jsonl"'},
-    )
+    return JsonLinesResponse(out.getvalue(), headers=attachment(f"session-{session_id}.jsonl"))
 
 
-@router.get("/{session_id}/csv.zip")
-async def session_csv(request: Request, _: AdminDep, session_id: str) -> Response:
-    store = request.app.state.store
+@router.get(
+    "/{session_id}/csv.zip",
+    response_class=ZipResponse,
+    responses=download(ZipResponse, "CSV per table: sessions, episodes, steps, decisions, passive trials"),
+)
+async def session_csv(_: AdminDep, store: StoreDep, session_id: str) -> ZipResponse:
     await run_in_threadpool(_detail_or_404, store, session_id)
 
     def build() -> bytes:
         with tempfile.TemporaryDirectory() as tmp:
             paths = store.export_csv(Path(tmp), [session_id])
-            buf = io.BytesIO()
-            with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
-                for path in paths:
-                    zf.write(path, Path(path).name)
-            return buf.getvalue()
+            return zip_bytes((Path(path), Path(path).name) for path in paths)
 
-    return Response(
-        await run_in_threadpool(build),
-        media_type="application/zip",
-        headers={"Content-Disposition": f'attachment; filename="session-{session_id}-csv.zip"'},
-    )
+    return ZipResponse(await run_in_threadpool(build), headers=attachment(f"session-{session_id}-csv.zip"))
 
 
-@router.post("/import", status_code=201)
+@router.post("/import", status_code=201, response_model=ImportedOut)
 async def import_log(
-    request: Request,
     _: AdminDep,
     settings: SettingsDep,
+    store: StoreDep,
     file: Annotated[UploadFile, File()],
     allow_duplicate: Annotated[bool, Form()] = False,
-) -> dict:
+) -> dict[str, list[str]]:
     data = await file.read(settings.max_upload_bytes * 50 + 1)
     if len(data) > settings.max_upload_bytes * 50:
         raise HTTPException(413, f"{file.filename}: larger than {settings.max_upload_bytes * 50} bytes")
@@ -145,7 +201,6 @@ async def import_log(
         raise HTTPException(422, f"file name {file.filename!r:.80}: not a file's name")
     if len(name.encode("utf-8")) > MAX_NAME_BYTES:
         raise HTTPException(422, f"file name of {len(name.encode('utf-8'))} bytes; at most {MAX_NAME_BYTES}")
-    store = request.app.state.store
 
     def load() -> list[str]:
         with tempfile.TemporaryDirectory() as tmp:

@@ -1,4 +1,5 @@
-"""`create_app(settings)`: the FastAPI app with its store, live runs and uploads on `app.state`.
+"""`create_app(settings)`: the FastAPI app with its store, live runs and uploads on `app.state` (read by
+the routes through app.web.deps).
 
 On start (the lifespan): open the store (migrating it to the current schema), set up the hash of the
 experimenter token, close what a crash of this process left open (`recover_after_crash`), warm the sensing
@@ -6,29 +7,36 @@ kernels in the background. On stop (SIGINT or SIGTERM, through
 uvicorn): close every run (unfinished episodes end with `stopped`, rows are committed, viser servers
 stop and free their ports), then close the store.
 
-Errors: an unexpected exception answers 500 with `{"detail": "internal error"}`: no stack trace and no
-path reaches a client (the server's log has them).
+Errors: each refusal of the study runner and the hunts answers its own status (app.web.errors, registered
+here); an unexpected exception answers 500 with `{"detail": "internal error"}`: no stack trace and no path
+reaches a client (the server's log has them).
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from typing import Any
 
-from fastapi import FastAPI, Request, WebSocket
+from fastapi import FastAPI, WebSocket
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 import sim
+from app.live.hunts import Hunts
 from app.live.manager import AnonymousLimits, RunManager
-from app.web import data, pages, runs, study
-from app.web.auth import SameOriginWrites, ensure_admin_token
+from app.store import Store, database_url_for
+from app.study.runner import StudyRunner
+from app.study.steps.active import CRASH_END_REASON, ActiveTrialSpec
+from app.web import data, errors, pages, runs, studies, study
+from app.web.auth import ensure_admin_token
+from app.web.deps import get_runs
+from app.web.origin import SameOriginWrites
 from app.web.relay import FIRST_PERSON_VIEW, OBSERVER_VIEW, relay_viser
 from app.web.routing import InstanceCookie
 from app.web.settings import Settings, default_settings
+from app.web.uploads import Uploads
 
 log = logging.getLogger("treasurehunt.web")
 
@@ -46,12 +54,10 @@ def _warm_up() -> None:
         log.exception("warm-up failed")
 
 
-def recover_after_crash(store, runner, worker_id: str) -> None:
+def recover_after_crash(store: Store, runner: StudyRunner, worker_id: str) -> None:
     """Close what a crash (or kill) of this process left open, before serving: its watch sessions' open
     episodes end `crashed` and the sessions are finished; its participants' hunts are recovered by the
     study runner (`StudyRunner.recover_after_crash`). Another process's (another worker id) are left."""
-    from app.study.runner import CRASH_END_REASON
-
     for session in store.unfinished_sessions("watch"):
         if (session.meta or {}).get("worker", "") != worker_id:
             continue
@@ -70,9 +76,7 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
     settings = settings or default_settings()
 
     @asynccontextmanager
-    async def lifespan(app: FastAPI):
-        from app.store import Store, database_url_for
-
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         url = database_url_for(settings.data_dir, settings.database_url)
         store = await run_in_threadpool(Store, url)
         app.state.store = store
@@ -84,24 +88,22 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
             settings.anonymous_starts_per_window,
             settings.anonymous_start_window_s,
         )
-        app.state.runs = RunManager(
+        run_manager = RunManager(
             store, max_runs=settings.max_runs, run_id_prefix=settings.worker_id, limits=limits
         )
-        app.state.uploads = runs.Uploads()
-        from app.live.hunts import Hunts
-        from app.study.runner import StudyRunner
+        app.state.runs = run_manager
+        app.state.uploads = Uploads()
+        await run_in_threadpool(studies.ensure_demo_study, store)
+        runner = StudyRunner(store, worker_id=settings.worker_id)
+        app.state.study_runner = runner
+        await run_in_threadpool(recover_after_crash, store, runner, settings.worker_id)
 
-        await run_in_threadpool(study.ensure_demo_study, store)
-        app.state.study_runner = StudyRunner(store, worker_id=settings.worker_id)
-        await run_in_threadpool(recover_after_crash, store, app.state.study_runner, settings.worker_id)
-        runner = app.state.study_runner
-
-        def hunt_lost(participant_id: str, spec: Any) -> None:
+        def hunt_lost(participant_id: str, spec: ActiveTrialSpec) -> None:
             # its worker died: the log ends after the last committed step, then on_interrupt applies
             store.end_open_episodes(spec.session_id, "stopped", [spec.episode_index])
             runner.hunt_lost(participant_id, spec.episode_index)
 
-        app.state.hunts = await run_in_threadpool(
+        hunts = await run_in_threadpool(
             lambda: Hunts(
                 store,
                 url,
@@ -111,14 +113,15 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
                 name=settings.worker_id or "hunts",
             )
         )
+        app.state.hunts = hunts
         threading.Thread(target=_warm_up, name="warm-up", daemon=True).start()
         if warm_hunt_workers:
-            threading.Thread(target=app.state.hunts.warm, name="hunt-workers", daemon=True).start()
+            threading.Thread(target=hunts.warm, name="hunt-workers", daemon=True).start()
         try:
             yield
         finally:
-            await run_in_threadpool(app.state.runs.close)
-            await run_in_threadpool(app.state.hunts.close)
+            await run_in_threadpool(run_manager.close)
+            await run_in_threadpool(hunts.close)
             await run_in_threadpool(store.close)
 
     app = FastAPI(
@@ -135,12 +138,15 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
     app.include_router(runs.router)
     app.include_router(data.router)
     app.include_router(study.router)
+    app.include_router(studies.router)
     app.mount("/static", StaticFiles(directory=settings.static_dir), name="static")
+    for kind, handler in errors.HANDLERS.items():
+        app.add_exception_handler(kind, handler)
 
     @app.websocket("/ws/viser/{scene_id}")
     async def viser_socket(websocket: WebSocket, scene_id: str) -> None:
-        async def resolve(sid: str, _ws: WebSocket) -> int | None:
-            return app.state.runs.viser_port(sid)
+        async def resolve(sid: str, ws: WebSocket) -> int | None:
+            return get_runs(ws).viser_port(sid)
 
         await relay_viser(websocket, scene_id, resolve, settings.allowed_origins, OBSERVER_VIEW)
 
@@ -150,10 +156,5 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
         await relay_viser(
             websocket, study_id, study.resolve_participant_view, settings.allowed_origins, FIRST_PERSON_VIEW
         )
-
-    @app.exception_handler(Exception)
-    async def internal_error(request: Request, exc: Exception) -> JSONResponse:
-        log.exception("unhandled error on %s %s", request.method, request.url.path)
-        return JSONResponse({"detail": "internal error"}, status_code=500)
 
     return app

@@ -15,13 +15,14 @@ from fastapi import APIRouter, Form, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
 
 from app.web.auth import ADMIN_COOKIE, presented_token, token_matches
-from app.web.settings import SettingsDep
+from app.web.deps import SettingsDep
+from app.web.settings import Settings
 
 router = APIRouter()
 VISER_CLIENT = Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
 
 
-def _page(settings, name: str, status_code: int = 200, message: str = "") -> HTMLResponse:
+def _page(settings: Settings, name: str, status_code: int = 200, message: str = "") -> HTMLResponse:
     html = (settings.static_dir / name).read_text(encoding="utf-8").replace("<!--MESSAGE-->", message)
     return HTMLResponse(html, status_code=status_code)
 

@@ -2,7 +2,7 @@
 
 | step | what |
 |---|---|
-| check | the Origin is this app's (`auth.origin_allowed`), else the handshake is refused (HTTP 403); the |
+| check | the Origin is this app's (`origin.same_origin`), else the handshake is refused (HTTP 403); the |
 |       | scene exists, else close 4404; |
 |       | the client asks for `viser-v<version>`, else 4400 (viser would reject it anyway) |
 | accept | with that subprotocol (Chrome fails the socket with 1006 if the server picks none) |
@@ -47,7 +47,7 @@ from fastapi import WebSocket
 from starlette.websockets import WebSocketDisconnect
 from websockets.asyncio.client import connect
 
-from app.web.auth import origin_allowed
+from app.web.origin import refuse_cross_origin
 
 log = logging.getLogger("treasurehunt.relay")
 
@@ -199,8 +199,7 @@ async def relay_viser(
     allowed_origins: list[str],
     takes: ClientMessages,
 ) -> None:
-    if not origin_allowed(websocket, allowed_origins):
-        await websocket.close(code=4403, reason="cross-origin websocket refused")
+    if await refuse_cross_origin(websocket, allowed_origins):
         return
     target = await resolve(scene_id, websocket)
     port, headers = target if isinstance(target, tuple) else (target, {})

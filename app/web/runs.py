@@ -29,55 +29,32 @@ from __future__ import annotations
 
 import asyncio
 import json
-import secrets
-import threading
-from collections import OrderedDict
+from collections.abc import Awaitable, Callable
 from typing import Annotated, Any, Literal
 
 import anyio
 from fastapi import APIRouter, File, Form, Header, HTTPException, Request, UploadFile, WebSocket
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from starlette.requests import HTTPConnection
 from starlette.websockets import WebSocketDisconnect
 
-from app.live.manager import TooManyRuns
-from app.live.watch import SPEEDS, LaneSpec, RunSpec
-from app.web.auth import is_admin, origin_allowed
-from app.web.settings import SettingsDep
+from app.live.manager import RunManager, TooManyRuns
+from app.live.watch import SPEEDS, WatchRun
+from app.web.auth import is_admin
+from app.web.deps import RunsDep, SettingsDep, StoreDep, UploadsDep
+from app.web.errors import ERROR_RESPONSES
+from app.web.origin import refuse_cross_origin
+from app.web.run_spec import RunIn, build_spec, not_found
 
 MAX_WS_MESSAGE_BYTES = 4096
 PUSH_INTERVAL_S = 0.1
 CONDITIONS = ("none", "time", "money", "fog", "fog+money", "time+money", "time+fog", "time+money+fog")
 
-router = APIRouter()
+router = APIRouter(responses=ERROR_RESPONSES)
 
 
 # ---------------------------------------------------------------------------------------------- schemas
-class LaneIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    name: str = Field(min_length=1, max_length=64, description="a registered strategy")
-    params_upload: str | None = Field(None, max_length=64, description="id of an uploaded parameter file")
-
-
-class RunIn(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    scenario: str | None = Field(None, max_length=200, description="shipped name or alias, or upload:<id>")
-    condition: str | None = Field(None, max_length=100, description="none, fog, fog+money, time=120, …")
-    seed: int = Field(0, ge=0, le=2**31 - 1)
-    strategies: list[LaneIn] = Field(default_factory=list, max_length=16)
-    preset: str | None = Field(
-        None,
-        max_length=64,
-        description="a bench preset: its strategies (and, unless given, its first scenario and condition)",
-    )
-    known_map: bool = False
-    replay_session: str | None = Field(None, max_length=64, description="a stored session to replay")
-    replay_episode: int | None = Field(
-        None, ge=0, description="only this episode of the session (a participant's session holds several)"
-    )
-    speed: Literal["1x", "4x", "16x", "max"] = "1x"
-
-
 class _Simple(BaseModel):
     model_config = ConfigDict(extra="forbid")
     type: Literal["pause", "resume", "step", "restart", "new_seed"]
@@ -123,39 +100,108 @@ RunTokenHeader = Annotated[
 ]
 
 
-class Uploads:
-    """Uploaded scenarios and parameter files of this process, by random id (the newest `limit` kept)."""
+class _Out(BaseModel):
+    # what the run manager reports (app.live.watch): a field it adds later passes through
+    model_config = ConfigDict(extra="allow")
 
-    def __init__(self, limit: int = 64) -> None:
-        self._items: OrderedDict[str, dict[str, Any]] = OrderedDict()
-        self._limit = limit
-        self._lock = threading.Lock()
 
-    def add(self, item: dict[str, Any]) -> str:
-        upload_id = secrets.token_hex(8)
-        with self._lock:
-            self._items[upload_id] = item
-            while len(self._items) > self._limit:
-                self._items.popitem(last=False)
-        return upload_id
+class ScenarioInfo(_Out):
+    id: str
+    aliases: list[str]
+    description: str
+    n_targets: int
 
-    def get(self, upload_id: str, kind: str) -> dict[str, Any]:
-        with self._lock:
-            item = self._items.get(upload_id)
-        if item is None or item["kind"] != kind:
-            raise HTTPException(
-                404,
-                f"no uploaded {kind} file {upload_id!r} (uploads last until the server "
-                "restarts; upload it again)",
-            )
-        return item
+
+class StrategyInfo(_Out):
+    name: str
+    description: str
+    takes_params: bool
+
+
+class PresetInfo(_Out):
+    name: str
+    description: str
+    scenarios: list[str]
+    strategies: list[str]
+    conditions: list[str]
+
+
+class CatalogOut(_Out):
+    scenarios: list[ScenarioInfo]
+    strategies: list[StrategyInfo]
+    presets: list[PresetInfo]
+    conditions: list[str]
+    speeds: list[str]
+
+
+class ScenarioUploadOut(_Out):
+    upload_id: str
+    scenario: str  # what a run names it by: upload:<id>
+    id: str
+    n_targets: int
+    label: str
+
+
+class ParamsUploadOut(_Out):
+    upload_id: str
+    strategy: str
+    label: str
+
+
+class LaneOut(_Out):
+    """One lane of a run: a strategy (or a replayed agent) and its live metrics."""
+
+    strategy: str
+    label: str
+    t_s: float
+    D_m: float
+    N_v: int
+    N: int
+    correct: int
+    J: int
+    B_bits: float
+    eta_v: float | None
+    mode: str | None
+    collisions: int
+    contact_s: float
+    short_path: bool  # η_v over so short a path is flagged on the page
+    done: bool
+    end_reason: str | None
+    error: str | None
+    colour: str
+
+
+class RunOut(_Out):
+    version: int
+    run_id: str
+    session_id: str | None
+    state: Literal["running", "paused", "finished", "error"]
+    error: str | None
+    speed: str
+    follow: int | None
+    depth_rays: bool
+    scenario: str
+    condition: str
+    seed: int
+    t_s: float
+    horizon_s: float | None
+    lanes: list[LaneOut]
+    viser_path: str  # the run's view (the viser relay)
+
+
+class RunStartedOut(RunOut):
+    control_token: str  # X-Run-Token: controls this run
+
+
+class AcceptedOut(BaseModel):
+    accepted: Command
+
+
+class StoppedOut(BaseModel):
+    stopped: str  # the run's id
 
 
 # ---------------------------------------------------------------------------------------------- helpers
-def _not_found(what: str, name: str, known: list[str]) -> HTTPException:
-    return HTTPException(404, {"message": f"unknown {what} {name!r}", "known": known})
-
-
 async def _read_upload(file: UploadFile, limit: int) -> bytes:
     data = await file.read(limit + 1)
     if len(data) > limit:
@@ -174,164 +220,8 @@ def _json_upload(data: bytes, name: str) -> Any:
         raise HTTPException(422, f"{name}: nested too deeply to be a scenario or parameter file") from None
 
 
-def _scenario_for(request: Request, name: str) -> tuple[Any, str, dict[str, Any]]:
-    """(Scenario, display label, meta to keep with the session)."""
-    from sim.scenario import ScenarioError, load_scenario, shipped_scenarios
-
-    if name.startswith("upload:"):
-        item = request.app.state.uploads.get(name[7:], "scenario")
-        return (
-            item["scenario"],
-            item["label"],
-            {"scenario_json": item["json"], "scenario_file": item["label"]},
-        )
-    if "/" in name or name.endswith(".json"):  # never read server paths named by a browser
-        raise HTTPException(422, f"scenario {name!r}: give a shipped scenario's name, or upload the file")
-    shipped = shipped_scenarios()
-    known = sorted([*shipped, *(a for i in shipped.values() for a in i["aliases"])])
-    if name not in known:  # a name only: load_scenario would open "." or any folder as a path
-        raise _not_found("scenario", name, known)
-    try:
-        scenario = load_scenario(name)
-    except ScenarioError:
-        raise _not_found("scenario", name, known) from None
-    return scenario, scenario.id, {}
-
-
-def _lane_for(request: Request, lane: LaneIn) -> LaneSpec:
-    from strategies.registry import REGISTRY, strategy_names
-
-    if lane.name not in REGISTRY or lane.name == "replay":
-        raise _not_found("strategy", lane.name, [n for n in strategy_names() if n != "replay"])
-    if lane.params_upload is None:
-        return LaneSpec(lane.name)
-    item = request.app.state.uploads.get(lane.params_upload, "params")
-    if item["strategy"] != lane.name:
-        raise HTTPException(
-            422, f"uploaded parameters {item['label']!r} are for {item['strategy']!r}, not {lane.name!r}"
-        )
-    return LaneSpec(lane.name, params=item["params"], params_source=item["label"])
-
-
-def _replay_lanes(
-    request: Request, session_id: str, episode: int | None = None
-) -> tuple[Any, str, str, int, list[LaneSpec], dict]:
-    from sim.scenario import load_scenario, parse_scenario
-
-    store = request.app.state.store
-    try:
-        detail = store.session_detail(session_id)
-        logs = store.episode_logs(session_id)
-    except KeyError:
-        raise HTTPException(404, f"no stored session {session_id!r}") from None
-    if not logs:
-        raise HTTPException(422, f"session {session_id!r} has no episodes to replay")
-    if episode is not None:
-        indices = [e.index for e in detail.episodes]
-        if episode not in indices:
-            raise HTTPException(404, f"session {session_id!r} has no episode {episode} (it has {indices})")
-        logs = [logs[indices.index(episode)]]
-    first = logs[0].header
-    keys = {
-        (lg.header["scenario"]["content_hash"], lg.header["condition"]["name"], lg.header["seed"])
-        for lg in logs
-    }
-    if len(keys) > 1:
-        raise HTTPException(
-            422,
-            f"session {session_id!r} mixes worlds, conditions or seeds: {sorted(keys)}; "
-            "only episodes of one world and seed can be replayed side by side",
-        )
-    meta = detail.summary.meta or {}
-    if meta.get("scenario_json"):
-        scenario = parse_scenario(meta["scenario_json"], meta.get("scenario_file", "stored scenario"))
-    else:
-        scenario = load_scenario(first["scenario"]["id"])
-    if scenario.content_hash != first["scenario"]["content_hash"]:
-        raise HTTPException(
-            422,
-            f"session {session_id!r} was run on a different version of {first['scenario']['id']!r} "
-            "(content hash differs); it cannot be replayed on this one",
-        )
-    start = first.get("start_pose")
-    if scenario.start_region is None and start and tuple(start) != tuple(scenario.start_pose):
-        # a start drawn from a region the scenario file lacks (a study's): replay and robots start there
-        import dataclasses
-
-        scenario = dataclasses.replace(scenario, start_pose=tuple(float(v) for v in start))
-    scenario = _with_logged_limits(scenario, first["condition"])
-    lanes = [LaneSpec("replay", replay=lg, label=f"{lg.header['agent']['name']} (replay)") for lg in logs]
-    extra = {"replay_of": session_id}
-    if meta.get("scenario_json"):
-        extra |= {"scenario_json": meta["scenario_json"], "scenario_file": meta.get("scenario_file")}
-    return scenario, scenario.id, first["condition"]["name"], int(first["seed"]), lanes, extra
-
-
-def _with_logged_limits(scenario: Any, condition: dict[str, Any]) -> Any:
-    """The scenario with the horizon (and budget) the logged episode ran under: a study trial sets its
-    own (a 30 s hunt on a 600 s scenario), and the robots beside its replay must run under the same."""
-    import dataclasses
-
-    from sim.conditions import Condition
-
-    resolved = Condition.parse(condition["name"]).resolve(scenario)
-    limits = scenario.limits
-    horizon_s = condition.get("horizon_s")
-    if horizon_s is not None and horizon_s != resolved.horizon_s:
-        field = "time_pressure_horizon_s" if condition.get("time") else "horizon_s"
-        limits = dataclasses.replace(limits, **{field: float(horizon_s)})
-    budget = condition.get("budget")
-    if condition.get("money") and budget is not None and budget != resolved.budget:
-        limits = dataclasses.replace(limits, budget=int(budget))
-    return scenario if limits is scenario.limits else dataclasses.replace(scenario, limits=limits)
-
-
-def build_spec(request: Request, body: RunIn, max_lanes: int) -> RunSpec:
-    from app.presets import PRESETS, preset_names
-    from sim.conditions import Condition
-
-    lanes: list[LaneSpec] = []
-    meta: dict[str, Any] = {}
-    scenario = label = None
-    condition, seed = body.condition, body.seed
-    if body.replay_session is not None:
-        if not is_admin(request):
-            raise HTTPException(401, "replaying a stored session needs the experimenter token")
-        scenario, label, rc, rs, lanes, meta = _replay_lanes(
-            request, body.replay_session, body.replay_episode
-        )
-        if condition is not None and Condition.parse(condition).name != rc:
-            raise HTTPException(422, f"the stored session ran under {rc!r}, not {condition!r}")
-        condition, seed = rc, rs
-    names = list(body.strategies)
-    if body.preset is not None:
-        preset = PRESETS.get(body.preset)
-        if preset is None:
-            raise _not_found("preset", body.preset, preset_names())
-        names = names or [LaneIn(name=s) for s in preset.strategies]
-        if body.scenario is None and scenario is None:
-            body = body.model_copy(update={"scenario": preset.scenarios[0]})
-        condition = condition or preset.conditions[0]
-    lanes += [_lane_for(request, lane) for lane in names]
-    if scenario is None:
-        if body.scenario is None:
-            raise HTTPException(422, "give a scenario (or a preset, or a stored session to replay)")
-        scenario, label, meta = _scenario_for(request, body.scenario)
-    if not lanes:
-        raise HTTPException(422, "choose at least one strategy (or a preset)")
-    if len(lanes) > max_lanes:
-        raise HTTPException(422, f"{len(lanes)} strategies asked for; at most {max_lanes} run side by side")
-    condition = condition or "none"
-    try:
-        cond_name = Condition.parse(condition).name
-        Condition.parse(condition).resolve(scenario)
-    except ValueError as exc:
-        raise HTTPException(422, f"condition: {exc}") from None
-    return RunSpec(scenario, label, cond_name, seed, tuple(lanes), known_map=body.known_map, meta=meta)
-
-
-def _run_or_404(request_or_ws: Request | WebSocket, run_id: str):
-    run = request_or_ws.app.state.runs.get(run_id)
+def _run_or_404(runs: RunManager, run_id: str) -> WatchRun:
+    run = runs.get(run_id)
     if run is None:
         raise HTTPException(404, f"no live run {run_id!r}")
     return run
@@ -345,12 +235,12 @@ def _client(request: Request) -> str | None:
     return request.client.host if request.client else "unknown"
 
 
-def _may_control(conn: Request | WebSocket, run_id: str, token: str | None) -> bool:
-    return is_admin(conn) or conn.app.state.runs.may_control(run_id, token)
+def _may_control(conn: HTTPConnection, runs: RunManager, run_id: str, token: str | None) -> bool:
+    return is_admin(conn) or runs.may_control(run_id, token)
 
 
-def _require_control(request: Request, run_id: str, token: str | None) -> None:
-    if not _may_control(request, run_id, token):
+def _require_control(request: Request, runs: RunManager, run_id: str, token: str | None) -> None:
+    if not _may_control(request, runs, run_id, token):
         raise HTTPException(
             403,
             f"run {run_id!r} is controlled by whoever started it (the {CONTROL_HEADER} header with the "
@@ -358,14 +248,14 @@ def _require_control(request: Request, run_id: str, token: str | None) -> None:
         )
 
 
-def _run_info(run) -> dict[str, Any]:
+def _run_info(run: WatchRun) -> dict[str, Any]:
     status = dict(run.snapshot())
     status.pop("series", None)
     return {**status, "viser_path": f"/ws/viser/{run.run_id}"}
 
 
 # ---------------------------------------------------------------------------------------------- routes
-@router.get("/api/catalog")
+@router.get("/api/catalog", response_model=CatalogOut)
 def catalog() -> dict[str, Any]:
     from app.presets import PRESETS
     from sim.scenario import shipped_scenarios
@@ -396,10 +286,10 @@ def catalog() -> dict[str, Any]:
     }
 
 
-@router.post("/api/uploads/scenario", status_code=201)
+@router.post("/api/uploads/scenario", status_code=201, response_model=ScenarioUploadOut)
 async def upload_scenario(
-    request: Request, settings: SettingsDep, file: Annotated[UploadFile, File()]
-) -> dict:
+    settings: SettingsDep, uploads: UploadsDep, file: Annotated[UploadFile, File()]
+) -> dict[str, Any]:
     from sim.scenario import ScenarioError, parse_scenario, scenario_json
 
     name = file.filename or "upload.json"
@@ -410,7 +300,7 @@ async def upload_scenario(
         raise HTTPException(422, str(exc)) from None
     except RecursionError:
         raise HTTPException(422, f"{name}: nested too deeply to be a scenario") from None
-    upload_id = request.app.state.uploads.add(
+    upload_id = uploads.add(
         {"kind": "scenario", "scenario": scenario, "label": name, "json": scenario_json(scenario)}
     )
     return {
@@ -422,18 +312,18 @@ async def upload_scenario(
     }
 
 
-@router.post("/api/uploads/params", status_code=201)
+@router.post("/api/uploads/params", status_code=201, response_model=ParamsUploadOut)
 async def upload_params(
-    request: Request,
     settings: SettingsDep,
+    uploads: UploadsDep,
     strategy: Annotated[str, Form()],
     file: Annotated[UploadFile, File()],
-) -> dict:
+) -> dict[str, Any]:
     from strategies.registry import REGISTRY, parse_params, strategy_names
 
     name = file.filename or "params.json"
     if strategy not in REGISTRY or strategy == "replay":
-        raise _not_found("strategy", strategy, [n for n in strategy_names() if n != "replay"])
+        raise not_found("strategy", strategy, [n for n in strategy_names() if n != "replay"])
     document = _json_upload(await _read_upload(file, settings.max_upload_bytes), name)
     try:
         params = parse_params(strategy, document, name)
@@ -441,17 +331,22 @@ async def upload_params(
         raise HTTPException(422, str(exc)) from None
     except RecursionError:
         raise HTTPException(422, f"{name}: nested too deeply to be a parameter file") from None
-    upload_id = request.app.state.uploads.add(
-        {"kind": "params", "strategy": strategy, "params": params, "label": name}
-    )
+    upload_id = uploads.add({"kind": "params", "strategy": strategy, "params": params, "label": name})
     return {"upload_id": upload_id, "strategy": strategy, "label": name}
 
 
-@router.post("/api/runs", status_code=201)
-async def start_run(request: Request, body: RunIn, settings: SettingsDep) -> dict[str, Any]:
-    spec = await run_in_threadpool(build_spec, request, body, settings.max_lanes)
+@router.post("/api/runs", status_code=201, response_model=RunStartedOut)
+async def start_run(
+    request: Request, body: RunIn, settings: SettingsDep, runs: RunsDep, uploads: UploadsDep, store: StoreDep
+) -> dict[str, Any]:
+    experimenter = is_admin(request)
+    spec = await run_in_threadpool(
+        lambda: build_spec(
+            body, max_lanes=settings.max_lanes, uploads=uploads, store=store, experimenter=experimenter
+        )
+    )
     try:
-        run, token = await run_in_threadpool(request.app.state.runs.create, spec, client=_client(request))
+        run, token = await run_in_threadpool(runs.create, spec, client=_client(request))
     except TooManyRuns as exc:
         wait = {"Retry-After": str(max(1, round(exc.retry_after_s)))} if exc.retry_after_s else None
         raise HTTPException(429, str(exc), headers=wait) from None
@@ -460,36 +355,38 @@ async def start_run(request: Request, body: RunIn, settings: SettingsDep) -> dic
     return {"run_id": run.run_id, **_run_info(run), "control_token": token}
 
 
-@router.get("/api/runs")
-def list_runs(request: Request) -> list[dict[str, Any]]:
-    return [_run_info(r) for r in request.app.state.runs.runs() if "replay_of" not in r.spec.meta]
+@router.get("/api/runs", response_model=list[RunOut])
+def list_runs(runs: RunsDep) -> list[dict[str, Any]]:
+    return [_run_info(r) for r in runs.runs() if "replay_of" not in r.spec.meta]
 
 
-@router.get("/api/runs/{run_id}")
-def get_run(request: Request, run_id: str) -> dict[str, Any]:
-    return _run_info(_run_or_404(request, run_id))
+@router.get("/api/runs/{run_id}", response_model=RunOut)
+def get_run(runs: RunsDep, run_id: str) -> dict[str, Any]:
+    return _run_info(_run_or_404(runs, run_id))
 
 
-@router.post("/api/runs/{run_id}/commands", status_code=202)
+@router.post("/api/runs/{run_id}/commands", status_code=202, response_model=AcceptedOut)
 def post_command(
-    request: Request, run_id: str, command: Command, x_run_token: RunTokenHeader = None
+    request: Request, runs: RunsDep, run_id: str, command: Command, x_run_token: RunTokenHeader = None
 ) -> dict[str, Any]:
-    run = _run_or_404(request, run_id)
-    _require_control(request, run_id, x_run_token)
+    run = _run_or_404(runs, run_id)
+    _require_control(request, runs, run_id, x_run_token)
     _check_command(run, command)
     run.command(command.model_dump())
     return {"accepted": command.model_dump()}
 
 
-@router.delete("/api/runs/{run_id}")
-async def stop_run(request: Request, run_id: str, x_run_token: RunTokenHeader = None) -> dict[str, Any]:
-    _run_or_404(request, run_id)
-    _require_control(request, run_id, x_run_token)
-    await run_in_threadpool(request.app.state.runs.close_run, run_id)
+@router.delete("/api/runs/{run_id}", response_model=StoppedOut)
+async def stop_run(
+    request: Request, runs: RunsDep, run_id: str, x_run_token: RunTokenHeader = None
+) -> dict[str, Any]:
+    _run_or_404(runs, run_id)
+    _require_control(request, runs, run_id, x_run_token)
+    await run_in_threadpool(runs.close_run, run_id)
     return {"stopped": run_id}
 
 
-def _check_command(run, command: Any) -> None:
+def _check_command(run: WatchRun, command: Any) -> None:
     """Refuse what the run's state makes meaningless (the loop would ignore it silently)."""
     if isinstance(command, _Follow) and command.lane is not None and command.lane >= len(run.lanes):
         raise HTTPException(
@@ -500,12 +397,10 @@ def _check_command(run, command: Any) -> None:
 
 
 @router.websocket("/ws/runs/{run_id}")
-async def run_socket(websocket: WebSocket, run_id: str) -> None:
-    settings = websocket.app.state.settings
-    if not origin_allowed(websocket, settings.allowed_origins):
-        await websocket.close(code=4403, reason="cross-origin websocket refused")
+async def run_socket(websocket: WebSocket, run_id: str, settings: SettingsDep, runs: RunsDep) -> None:
+    if await refuse_cross_origin(websocket, settings.allowed_origins):
         return
-    run = websocket.app.state.runs.get(run_id)
+    run = runs.get(run_id)
     if run is None:
         await websocket.close(code=4404, reason=f"no live run {run_id!r}")
         return
@@ -533,7 +428,7 @@ async def run_socket(websocket: WebSocket, run_id: str) -> None:
                     {"type": "status", **status, "series_tail": tails, "series_reset": reset}
                 )
                 sent_version = snap.get("version")
-            if websocket.app.state.runs.get(run_id) is None:
+            if runs.get(run_id) is None:
                 await websocket.send_json({"type": "closed", "detail": "the run was stopped"})
                 await websocket.close(code=1000)
                 return
@@ -559,7 +454,7 @@ async def run_socket(websocket: WebSocket, run_id: str) -> None:
             try:
                 command = SOCKET_MESSAGE.validate_json(raw)
                 if isinstance(command, _Control):
-                    controls = controls or _may_control(websocket, run_id, command.token)
+                    controls = controls or _may_control(websocket, runs, run_id, command.token)
                     await websocket.send_json({"type": "control", "granted": controls})
                     continue
                 if not controls:
@@ -578,7 +473,7 @@ async def run_socket(websocket: WebSocket, run_id: str) -> None:
             run.command(command.model_dump())
             await websocket.send_json({"type": "ack", "command": command.model_dump()})
 
-    async def until_done(part) -> None:
+    async def until_done(part: Callable[[], Awaitable[None]]) -> None:
         try:
             await part()
         except (WebSocketDisconnect, RuntimeError):

@@ -22,9 +22,7 @@ from __future__ import annotations
 import os
 from functools import lru_cache
 from pathlib import Path
-from typing import Annotated
 
-from fastapi import Depends, Request
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
@@ -70,11 +68,3 @@ class Settings(BaseSettings):
 @lru_cache(maxsize=1)
 def default_settings() -> Settings:
     return Settings()
-
-
-def get_settings(request: Request) -> Settings:
-    """The settings the app was created with (a dependency: routes never read the environment)."""
-    return request.app.state.settings
-
-
-SettingsDep = Annotated[Settings, Depends(get_settings)]

@@ -1,4 +1,4 @@
-// Step `attention` (StudyRunner.attention): an attention check, scored on the server.
+// Step `attention` (app/study/steps/attention.py): an attention check, scored on the server.
 // Needs from the view: title, question, options (the right one is never sent).
 // Sends: POST /attention {step, option} (the option's index); the answer moves the participant on.
 "use strict";

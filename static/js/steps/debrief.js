@@ -1,4 +1,4 @@
-// Step `debrief` (StudyRunner.debrief): what the study was about, and an optional comment.
+// Step `debrief` (app/study/steps/debrief.py): what the study was about, and an optional comment.
 // Needs from the view: title, text, comments (show a comment box).
 // Sends: POST /debrief {step, comment} (comment null when empty or not asked for).
 "use strict";

@@ -1,4 +1,4 @@
-// Step `device` (app/study/runner.py StudyRunner.device): is this browser fit for the 3D hunt?
+// Step `device` (app/study/steps/device.py): is this browser fit for the 3D hunt?
 // Needs from the view: title, text, policy ("refuse" | "warn" | "allow"), min_width_px, min_height_px, min_fps.
 // Measures: the WebGL renderer (WEBGL_debug_renderer_info, else the masked one), the window size, a key
 // press (the space bar) and the frame rate (requestAnimationFrame over about a second).

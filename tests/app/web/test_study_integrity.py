@@ -15,7 +15,9 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.study import runner as runner_module
+from app.study.draws import draw_key
 from app.study.protocol import load_protocol
+from app.study.steps.active import start_region
 from sim.episode import Episode
 from sim.scenario import load_scenario
 from strategies.stimuli import CueValidityTable, draw_trial
@@ -178,10 +180,10 @@ def test_a_hunts_world_and_start_come_from_a_128_bit_seed_that_replays_it_and_is
     (log,) = store.episode_logs(p.progress["session_id"])
     seed = log.header["seed"]
     assert episode.seed == seed and seed.bit_length() > 64  # kept whole by the store (SQLite: as 0x…)
-    assert seed == int(runner_module.draw_key(p.progress["secret"], f"hunt/{DEMO_ACTIVE}/0/0"), 16)
+    assert seed == int(draw_key(p.progress["secret"], f"hunt/{DEMO_ACTIVE}/0/0"), 16)
     # the world, its truth and the start pose redrawn from the stored seed and the protocol's start region
     step = load_protocol("demo").steps[DEMO_ACTIVE]
-    region = runner_module.start_region(step)
+    region = start_region(step)
     scenario = load_scenario("human-study")
     import dataclasses
 

@@ -15,7 +15,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.study.protocol import ProtocolError, load_protocol, parse_protocol
-from app.study.runner import duration_text, human_label
+from app.study.steps.active import duration_text, human_label
 from app.web.factory import create_app
 from app.web.study import cookie_name
 from tests.app.web.study_flow import walk_to_active

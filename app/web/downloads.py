@@ -1,0 +1,44 @@
+"""File downloads: their media types (declared so in the OpenAPI schema) and how a folder becomes a zip.
+
+| response | media type | routes |
+|---|---|---|
+| `ZipResponse` | application/zip | a session's CSV (app.web.data), a study's export (app.web.studies) |
+| `JsonLinesResponse` | application/x-ndjson | a session's event log (app.web.data) |
+"""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+from fastapi.responses import Response
+
+
+class ZipResponse(Response):
+    media_type = "application/zip"
+
+
+class JsonLinesResponse(Response):
+    media_type = "application/x-ndjson"
+
+
+def download(response_class: type[Response], description: str) -> dict[int | str, dict[str, Any]]:
+    """The OpenAPI `responses` of a route that answers a file of `response_class`'s media type."""
+    schema = {"type": "string", "format": "binary"}
+    return {200: {"description": description, "content": {response_class.media_type: {"schema": schema}}}}
+
+
+def attachment(filename: str) -> dict[str, str]:
+    return {"Content-Disposition": f'attachment; filename="{filename}"'}
+
+
+def zip_bytes(files: Iterable[tuple[Path, str]]) -> bytes:
+    """A zip (deflated) of `(path, name in the zip)` pairs, in that order."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for path, name in files:
+            zf.write(path, name)
+    return buf.getvalue()

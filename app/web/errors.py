@@ -1,0 +1,74 @@
+"""Errors as the client sees them: one body, `{"detail": ...}`, and the status of each refusal.
+
+| raised | status | body, headers |
+|---|---|---|
+| `HTTPException(status, detail)` (a route's own refusal) | its status | `detail`: a sentence (404 of a |
+|  |  | run's names: `{message, known}`) |
+| a request that does not fit its model (FastAPI) | 422 | `detail`: a list of `{loc, msg, type}` |
+| `StudyClosed` | 403 | `detail`: the runner's sentence |
+| `NotCurrent`, `Refused` | 409 | idem (the page shows a `Refused` sentence as it is) |
+| `TooEarly` | 425 | idem; `Retry-After` (s, rounded up) and `Retry-After-Ms` |
+| `InvalidInput` | 422 | idem |
+| `HuntsUnavailable` | 503 | idem; `Retry-After: 5` |
+| anything else | 500 | `internal error`: no stack trace and no path reaches a client (the log has them) |
+
+`HANDLERS` is registered by the app factory (app.web.factory); `ERROR_RESPONSES` documents the body
+in the OpenAPI schema of every route (as its `default` response).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Awaitable, Callable
+from typing import Any
+
+from fastapi import Request
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+
+from app.live.hunts import HuntsUnavailable
+from app.study.errors import InvalidInput, NotCurrent, Refused, StudyClosed, TooEarly
+
+log = logging.getLogger("treasurehunt.web")
+
+
+class Error(BaseModel):
+    """Every error's body."""
+
+    detail: str | list[dict[str, Any]] | dict[str, Any]
+
+
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    "default": {"model": Error, "description": "a refusal, named in `detail` (app.web.errors)"}
+}
+
+STATUS: dict[type[Exception], int] = {
+    StudyClosed: 403,
+    NotCurrent: 409,
+    Refused: 409,
+    TooEarly: 425,
+    InvalidInput: 422,
+    HuntsUnavailable: 503,
+}
+
+
+def _headers(exc: Exception) -> dict[str, str] | None:
+    if isinstance(exc, TooEarly):
+        return {"Retry-After": str(max(1, -(-exc.wait_ms // 1000))), "Retry-After-Ms": str(exc.wait_ms)}
+    if isinstance(exc, HuntsUnavailable):
+        return {"Retry-After": "5"}
+    return None
+
+
+async def refusal(_: Request, exc: Exception) -> JSONResponse:
+    status = next(code for kind, code in STATUS.items() if isinstance(exc, kind))
+    return JSONResponse({"detail": str(exc)}, status_code=status, headers=_headers(exc))
+
+
+async def internal_error(request: Request, exc: Exception) -> JSONResponse:
+    log.exception("unhandled error on %s %s", request.method, request.url.path, exc_info=exc)
+    return JSONResponse({"detail": "internal error"}, status_code=500)
+
+
+Handler = Callable[[Request, Exception], Awaitable[JSONResponse]]
+HANDLERS: dict[type[Exception], Handler] = {kind: refusal for kind in STATUS} | {Exception: internal_error}
