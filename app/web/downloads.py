@@ -16,6 +16,8 @@ from typing import Any
 
 from fastapi.responses import Response
 
+from app.web.errors import ERROR_DESCRIPTION
+
 
 class ZipResponse(Response):
     media_type = "application/zip"
@@ -26,9 +28,14 @@ class JsonLinesResponse(Response):
 
 
 def download(response_class: type[Response], description: str) -> dict[int | str, dict[str, Any]]:
-    """The OpenAPI `responses` of a route that answers a file of `response_class`'s media type."""
-    schema = {"type": "string", "format": "binary"}
-    return {200: {"description": description, "content": {response_class.media_type: {"schema": schema}}}}
+    """The OpenAPI `responses` of a route that answers a file of `response_class`'s media type (and, as
+    every route, JSON refusals: app.web.errors)."""
+    binary = {"type": "string", "format": "binary"}
+    error = {"$ref": "#/components/schemas/Error"}
+    return {
+        200: {"description": description, "content": {response_class.media_type: {"schema": binary}}},
+        "default": {"description": ERROR_DESCRIPTION, "content": {"application/json": {"schema": error}}},
+    }
 
 
 def attachment(filename: str) -> dict[str, str]:

@@ -38,8 +38,9 @@ class Error(BaseModel):
     detail: str | list[dict[str, Any]] | dict[str, Any]
 
 
+ERROR_DESCRIPTION = "a refusal, named in `detail` (app.web.errors)"
 ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
-    "default": {"model": Error, "description": "a refusal, named in `detail` (app.web.errors)"}
+    "default": {"model": Error, "description": ERROR_DESCRIPTION}
 }
 
 STATUS: dict[type[Exception], int] = {

@@ -1,5 +1,7 @@
 """Schemathesis over the app's OpenAPI schema, against the real server (uvicorn on a loopback port, SQLite):
-no generated request, with or without the experimenter token, is answered with a 5xx (issue 20).
+no generated request, with or without the experimenter token, is answered with a 5xx, and every answer is
+one the schema documents: its status, its media type, its body's schema (the routes' response models, and
+the error body of every refusal).
 
 Bounded: `EXAMPLES` cases per operation (about 1,000 requests in all), ~60–90 s on the CI machine.
 """
@@ -12,12 +14,19 @@ import pytest
 
 schemathesis = pytest.importorskip("schemathesis")
 from hypothesis import HealthCheck, settings  # noqa: E402
+from schemathesis.checks import (  # noqa: E402
+    content_type_conformance,
+    not_a_server_error,
+    response_schema_conformance,
+    status_code_conformance,
+)
 
 from app.web.factory import create_app  # noqa: E402
 from app.web.settings import Settings  # noqa: E402
 from tests.app.web.server import LiveServer  # noqa: E402
 
 TOKEN = "schemathesis-experimenter-token-0123"
+CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance]
 EXAMPLES = 30
 # the schema of the app as served (create_app without starting it: the schema needs no store)
 schema = schemathesis.openapi.from_dict(create_app(Settings(admin_token=TOKEN)).openapi())
@@ -46,3 +55,4 @@ def test_no_request_is_a_server_error(case, server):
     assert response.status_code < 500, (
         f"{case.method} {case.formatted_path}: {response.status_code} {response.text[:300]}"
     )
+    case.validate_response(response, checks=CHECKS)
