@@ -23,7 +23,7 @@ then None, and the runner gives it one). Writing (`to_json`): the keys above, an
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -110,11 +110,12 @@ class Progress:
             return self.replace(attempt=self.attempt + 1, issued=None, issued_at_ms=None)
         return self.next_trial(n_trials)
 
-    def stamped(self, now_ms: float) -> Progress:
-        """With `at` naming when the current (step, trial) became current (kept if it already does)."""
+    def stamped(self, now_ms: Callable[[], float]) -> Progress:
+        """With `at` naming when the current (step, trial) became current: kept if it already does, else
+        the clock `now_ms` is read."""
         if self.at is not None and self.at[:2] == (self.step, self.trial):
             return self
-        return self.replace(at=(self.step, self.trial, now_ms))
+        return self.replace(at=(self.step, self.trial, now_ms()))
 
     def current_since_ms(self) -> float | None:
         """When the current (step, trial) became current, if the record knows."""

@@ -157,7 +157,7 @@ class StudyRunner:
         )
         token = secrets.token_urlsafe(32)
         progress = Progress(secret=new_secret(), session_id=session_id, step=1, trial=0)  # steps.0: consent
-        progress = progress.stamped(_now_ms())  # when (step, trial) became current: the pacing's clock
+        progress = progress.stamped(_now_ms)  # when (step, trial) became current: the pacing's clock
         self._store.update_participant(
             participant_id, progress=progress.to_json(), token_hash=token_hash(token)
         )
@@ -191,7 +191,7 @@ class StudyRunner:
 
     # -- where the participant is ---------------------------------------------------------------------------
 
-    def _context(self, participant: Participant) -> StepContext:
+    def _context(self, participant: Participant, received_ms: float | None = None) -> StepContext:
         """The participant as stored now, with their protocol and progress (caller locks when it writes)."""
         p = self._store.get_participant(participant.id)
         if p.deleted:
@@ -200,13 +200,14 @@ class StudyRunner:
         if progress.secret is None:  # entered before the secret draws: a secret now, kept from here on
             progress = progress.replace(secret=new_secret())
             self._store.update_participant(p.id, progress=progress.to_json())
-        return self._bound(p, progress)
+        return self._bound(p, progress, received_ms)
 
-    def _bound(self, p: Participant, progress: Progress) -> StepContext:
-        return StepContext(p, self.protocol(p.study_id), progress, self._store, _now_ms, self._worker_id)
+    def _bound(self, p: Participant, progress: Progress, received_ms: float | None = None) -> StepContext:
+        protocol = self.protocol(p.study_id)
+        return StepContext(p, protocol, progress, self._store, _now_ms, self._worker_id, received_ms)
 
     def _save(self, ctx: StepContext, progress: Progress) -> None:
-        progress = progress.stamped(_now_ms())
+        progress = progress.stamped(_now_ms)
         finished = progress.step >= len(ctx.protocol.steps)
         self._store.update_participant(ctx.participant.id, progress=progress.to_json(), finished=finished)
         if finished:
@@ -246,8 +247,9 @@ class StudyRunner:
     def act(self, participant: Participant, action: Action[Any], body: In | None) -> dict[str, Any]:
         """A request the page sent at its current step, handled by the step's kind: its response, or the
         participant's view afterwards (app.study.steps.base, `Action`)."""
+        received_ms = _now_ms() if action.timed else None  # before waiting for the lock
         with self._lock(participant.id):
-            ctx = self._context(participant)
+            ctx = self._context(participant, received_ms)
             handled: Handled = action.handle(ctx, body)
             if handled.progress is not None:
                 self._save(ctx, handled.progress)

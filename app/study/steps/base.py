@@ -100,10 +100,10 @@ class StepContext:
     protocol: StudyRules
     progress: Progress
     store: Store
-    now_ms: Callable[
-        [], float
-    ]  # wall clock, epoch ms: issue and receipt may be stamped by different processes
+    # the wall clock, epoch ms: a trial's issue and its answer's receipt may be stamped by two processes
+    now_ms: Callable[[], float]
     worker_id: str = ""  # this process's name (settings.worker_id): whose hunts it runs
+    received_ms: float | None = None  # when a timed action's request reached the runner (`Action.timed`)
 
     def current(self, model: type[S]) -> S:
         """The current step if it is a `model` one, else `NotCurrent`."""
@@ -142,6 +142,7 @@ class Action(Generic[B]):
     body: type[B] | None = None  # the request model; None: the request has no body
     response: type[BaseModel] | None = None  # the response model; None: the participant's view afterwards
     with_view: bool = False  # the response also holds the view afterwards, as `view`
+    timed: bool = False  # the handler reads when the request arrived (`StepContext.received_ms`)
     summary: str = ""
 
 

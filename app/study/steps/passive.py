@@ -254,7 +254,7 @@ def next_trial(ctx: StepContext, _: None) -> Handled:
 def answer(ctx: StepContext, body: AnswerIn) -> Handled:
     """Store the answer to the issued trial and move on; an answer stored before is acknowledged again
     (`duplicate`) and changes nothing. The server's interval decides whether it was in time."""
-    received_ms = ctx.now_ms()
+    received_ms = ctx.received_ms if ctx.received_ms is not None else ctx.now_ms()
     progress = ctx.progress
     if body.id != progress.issued:
         stored = {t.id: t for t in ctx.store.passive_trials(progress.session_id)}
@@ -315,6 +315,7 @@ KIND = StepKind(
             answer,
             body=AnswerIn,
             response=AnswerOut,
+            timed=True,
             summary="the answer to the current passive trial",
         ),
     ),
