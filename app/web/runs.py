@@ -386,7 +386,7 @@ async def stop_run(
     return {"stopped": run_id}
 
 
-def _check_command(run: WatchRun, command: Any) -> None:
+def _check_command(run: WatchRun, command: _Simple | _Speed | _Follow | _DepthRays) -> None:
     """Refuse what the run's state makes meaningless (the loop would ignore it silently)."""
     if isinstance(command, _Follow) and command.lane is not None and command.lane >= len(run.lanes):
         raise HTTPException(

@@ -8,6 +8,7 @@ order a file's unknown kind is told the known ones in).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from types import MappingProxyType
 from typing import Annotated, Any, Union
 
@@ -53,7 +54,7 @@ View = Annotated[Union[VIEW_MODELS], Field(discriminator="kind")]  # noqa: UP007
 PAGE_MODULES = tuple(literal_of(m, "kind") for m in VIEW_MODELS)
 
 
-def _by_path(kinds: Any) -> MappingProxyType[str, Action[Any]]:
+def _by_path(kinds: Iterable[StepKind[Any]]) -> MappingProxyType[str, Action[Any]]:
     actions: dict[str, Action[Any]] = {}
     for kind in kinds:
         for action in kind.actions:
