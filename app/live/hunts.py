@@ -50,7 +50,7 @@ from app.live.participants import ParticipantHub
 from app.live.workers import CALL_TIMEOUT_S, HuntsUnavailable, WorkerProcess
 from app.store import Store
 from app.store.engine import is_memory_sqlite
-from app.study.runner import ActiveTrialSpec
+from app.study.steps.active import ActiveTrialSpec
 
 __all__ = ["Hunts", "HuntsUnavailable"]
 

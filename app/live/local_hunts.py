@@ -15,7 +15,7 @@ from typing import Any
 
 from app.live.participants import FRAME_HZ, ParticipantHub
 from app.store import Store
-from app.study.runner import ActiveTrialSpec
+from app.study.steps.active import ActiveTrialSpec
 
 
 class LocalHunts:

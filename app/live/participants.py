@@ -54,7 +54,7 @@ import viser
 from app.live import viser_internals
 from app.live.first_person import DisplayFrame, FirstPersonScene, OpaqueLabels, ViewBuilder
 from app.store import Store
-from app.study.runner import ActiveTrialSpec
+from app.study.steps.active import ActiveTrialSpec
 from sim.episode import Episode
 from sim.interface import Classify, Observe
 from sim.log import end_row, header_row, step_row
