@@ -23,6 +23,7 @@ import math
 import numpy as np
 import pymunk
 
+from sim.geometry import wrap_angle
 from sim.world import AgentBody, Workspace
 
 
@@ -84,7 +85,7 @@ class Dynamics:
             self._command = (speed_mps * math.cos(mid), speed_mps * math.sin(mid))
             space.step(h)
             theta += turn_rate_radps * h
-        self._theta = (theta + math.pi) % (2.0 * math.pi) - math.pi
+        self._theta = wrap_angle(theta)
         x, y = body.position
         return (x, y, self._theta)
 
@@ -97,5 +98,5 @@ def body_frame_increment(before: tuple[float, float, float], after: tuple[float,
     dx = after[0] - before[0]
     dy = after[1] - before[1]
     c, s = math.cos(before[2]), math.sin(before[2])
-    dtheta = (after[2] - before[2] + math.pi) % (2.0 * math.pi) - math.pi
+    dtheta = wrap_angle(after[2] - before[2])
     return np.array([c * dx + s * dy, -s * dx + c * dy, dtheta])

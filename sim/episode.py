@@ -32,6 +32,7 @@ import numpy as np
 
 from sim.conditions import Condition, ResolvedCondition
 from sim.dynamics import Dynamics, body_frame_increment
+from sim.geometry import wrap_angle
 from sim.interface import (
     EMPTY_MAPPING,
     Action,
@@ -395,7 +396,7 @@ class Episode:
             )
         ox, oy, oth = self._odometry
         c, s = math.cos(oth), math.sin(oth)
-        theta = (oth + dtheta + math.pi) % (2.0 * math.pi) - math.pi
+        theta = wrap_angle(oth + dtheta)
         return (ox + c * forward - s * lateral, oy + s * forward + c * lateral, theta)
 
     def _false_alarm(self, depth: np.ndarray) -> VisibleTarget:

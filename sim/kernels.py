@@ -16,7 +16,11 @@ import math
 import numba
 import numpy as np
 
-TAU = 2.0 * math.pi
+from sim.geometry import TAU, wrap_angle
+
+# `sim.geometry.wrap_angle` compiled from its own source: a kernel cannot call a Python function, and one
+# source keeps the compiled and the Python wrap the same to the bit (tests/sim/test_kernels.py).
+wrap_angle_jit = numba.njit(cache=True, nogil=True)(wrap_angle)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -146,7 +150,7 @@ def sense_targets(
         if d2 > r_max2:
             continue
         dist = math.sqrt(d2)
-        rel = (math.atan2(dy, dx) - heading_rad + math.pi) % TAU - math.pi
+        rel = wrap_angle_jit(math.atan2(dy, dx) - heading_rad)
         off = abs(rel)
         pass_p = d2 <= r_p * r_p and (off <= half_p or d2 == 0.0)
         pass_i = d2 <= r_i * r_i and (off <= half_i or d2 == 0.0)

@@ -39,14 +39,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from sim.geometry import wrap_angle
 from sim.interface import Action, Observation, TaskInfo
 from strategies.params import params_to_dict
 from strategies.targets import GreedyTargets, TargetPolicyFields
-
-
-def wrap(angle_rad: float) -> float:
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
-
 
 ALIGNED_RAD = 0.05  # a turn toward a goal heading has ended when the heading is this close to it
 
@@ -96,7 +92,7 @@ class _TurnDraw:
         if self.direction == 0:
             going = self._survival(ALIGNED_RAD)  # the heading has not moved since the draw
             return 0.5 * going, 0.5 * going
-        turned = self.turned + self.direction * wrap(theta_rad - self.theta)
+        turned = self.turned + self.direction * wrap_angle(theta_rad - self.theta)
         going = self._survival(turned + ALIGNED_RAD) / self.survived if self.survived > 0 else 0.0
         going = min(1.0, going)
         return (going, 0.0) if self.direction > 0 else (0.0, going)
@@ -106,7 +102,7 @@ class _TurnDraw:
         if self.direction == 0:
             self.direction = direction
         else:
-            self.turned += self.direction * wrap(theta_rad - self.theta)
+            self.turned += self.direction * wrap_angle(theta_rad - self.theta)
         self.theta = theta_rad
         self.survived = self._survival(self.turned + ALIGNED_RAD)
 
@@ -234,15 +230,15 @@ class WallFollow(_Deterministic):
         p, d = self.p, self._depth
         theta = obs.pose[2]
         if self._theta is not None:
-            self._wound_rad += self._toward * wrap(theta - self._theta)
+            self._wound_rad += self._toward * wrap_angle(theta - self._theta)
         self._theta = theta
         away = -self._toward * self._w_max
         if self._wound_rad >= p.leave_after_turns * 2.0 * math.pi:  # round a free obstacle: leave it
             self._wound_rad = 0.0
-            self._leave_goal = wrap(theta - self._toward * math.pi / 2)
+            self._leave_goal = wrap_angle(theta - self._toward * math.pi / 2)
             self._leave_steps = self._leave_steps_total
         if self._leave_goal is not None:
-            error = wrap(self._leave_goal - theta)
+            error = wrap_angle(self._leave_goal - theta)
             if abs(error) > ALIGNED_RAD:
                 return 0.0, max(-self._w_max, min(self._w_max, 3.0 * error))
             self._leave_goal = None
@@ -328,7 +324,7 @@ class AreaCoverage(_Deterministic):
         self._lane_from = (obs.pose[0], obs.pose[1])
 
     def _steer(self, theta: float, goal: float) -> float:
-        return max(-self._w_max, min(self._w_max, self.p.heading_gain * wrap(goal - theta)))
+        return max(-self._w_max, min(self._w_max, self.p.heading_gain * wrap_angle(goal - theta)))
 
     def motion(self, obs: Observation) -> tuple[float, float]:
         p, d = self.p, self._depth
@@ -341,13 +337,13 @@ class AreaCoverage(_Deterministic):
                 self._short_lanes = self._short_lanes + 1 if lane < p.short_lane_m else 0
                 if self._short_lanes >= 2:  # a dead end: sweep across instead
                     self._short_lanes = 0
-                    self._phase, self._goal = "turn-2", wrap(self._psi + math.pi / 2)
+                    self._phase, self._goal = "turn-2", wrap_angle(self._psi + math.pi / 2)
                 else:
-                    self._phase, self._goal = "turn-1", wrap(self._psi + self._turn * math.pi / 2)
+                    self._phase, self._goal = "turn-1", wrap_angle(self._psi + self._turn * math.pi / 2)
             else:
                 return self._v, self._steer(theta, self._psi)
         if self._phase == "turn-1":
-            if abs(wrap(self._goal - theta)) < 0.05:
+            if abs(wrap_angle(self._goal - theta)) < 0.05:
                 self._phase, self._shift_from = "shift", (x, y)
             else:
                 return 0.0, self._steer(theta, self._goal)
@@ -357,13 +353,13 @@ class AreaCoverage(_Deterministic):
                 # No room for the next lane on this side (else the same lane would be driven back and forth
                 # forever): sweep across the old lanes, away from the blocked side.
                 self._short_lanes = 0
-                self._phase, self._goal = "turn-2", wrap(self._goal + math.pi)
+                self._phase, self._goal = "turn-2", wrap_angle(self._goal + math.pi)
             elif moved >= p.lane_m or blocked:
-                self._phase, self._goal = "turn-2", wrap(self._psi + math.pi)
+                self._phase, self._goal = "turn-2", wrap_angle(self._psi + math.pi)
             else:
                 return self._v, self._steer(theta, self._goal)
         # turn-2: face back along the opposite lane direction, then sweep it
-        if abs(wrap(self._goal - theta)) < 0.05:
+        if abs(wrap_angle(self._goal - theta)) < 0.05:
             self._phase, self._psi, self._turn, self._lane_steps = "sweep", self._goal, -self._turn, 0
             self._lane_from = (x, y)
             return self._v, 0.0
@@ -411,7 +407,7 @@ class RandomWalk:
         self._lk_new_leg(obs.pose[2])
 
     def _new_leg(self, theta: float) -> None:
-        self._goal = wrap(theta + float(self.rng.uniform(-math.pi, math.pi)))
+        self._goal = wrap_angle(theta + float(self.rng.uniform(-math.pi, math.pi)))
         self._leg_steps = max(1, int(self.rng.exponential(self.p.mean_leg_s) / self._dt))
         self._turning = True
 
@@ -419,12 +415,12 @@ class RandomWalk:
         return self._depth.front_m(obs) < self.p.front_clear_m
 
     def _steer(self, theta: float, goal: float) -> float:
-        return max(-self._w_max, min(self._w_max, self.p.heading_gain * wrap(goal - theta)))
+        return max(-self._w_max, min(self._w_max, self.p.heading_gain * wrap_angle(goal - theta)))
 
     def motion(self, obs: Observation) -> tuple[float, float]:
         theta = obs.pose[2]
         if self._turning:
-            err = wrap(self._goal - theta)
+            err = wrap_angle(self._goal - theta)
             if abs(err) > ALIGNED_RAD:
                 return 0.0, self._steer(theta, self._goal)
             self._turning = False
@@ -521,7 +517,7 @@ class ForwardMotion:
 
     def _start_turn(self, theta: float) -> None:
         lo, hi = self.p.turn_range_deg
-        self._goal = wrap(
+        self._goal = wrap_angle(
             theta + float(self.rng.choice([-1.0, 1.0])) * math.radians(float(self.rng.uniform(lo, hi)))
         )
 
@@ -531,7 +527,7 @@ class ForwardMotion:
     def motion(self, obs: Observation) -> tuple[float, float]:
         theta = obs.pose[2]
         if self._goal is not None:
-            err = wrap(self._goal - theta)
+            err = wrap_angle(self._goal - theta)
             if abs(err) > ALIGNED_RAD:
                 return 0.0, max(-self._w_max, min(self._w_max, self.p.heading_gain * err))
             self._goal = None

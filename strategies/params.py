@@ -16,10 +16,20 @@ import json
 import math
 import types
 import typing
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any, TypeVar
 
 P = TypeVar("P")
+
+
+def check_fields(params: Any, owner: str, names: Iterable[str], ok: Callable[[Any], bool], rule: str) -> None:
+    """A range check for a parameter class's `__post_init__`: for the first of `names` whose value is not
+    `ok`, `ValueError("<owner>.<name> must be <rule>, got <value>")`."""
+    for name in names:
+        value = getattr(params, name)
+        if not ok(value):
+            raise ValueError(f"{owner}.{name} must be {rule}, got {value!r}")
 
 
 def params_to_dict(params: Any) -> dict[str, Any]:

@@ -35,7 +35,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from sim.geometry import point_segment_distance, points_in_polygon, segments_blocked
+from sim.geometry import point_segment_distance, points_in_polygon, segments_blocked, wrap_angle
 from sim.interface import Action, Classify, Observation, Observe, TaskInfo
 from strategies.fit.money import CandidateModel, candidates, choice_probabilities, information_table
 from strategies.params import params_to_dict
@@ -354,7 +354,7 @@ class SoftmaxMoney:
 
     def _steer_to(self, obs: Observation, point: np.ndarray, mode: str) -> Action:
         x, y, th = obs.pose
-        error = (math.atan2(point[1] - y, point[0] - x) - th + math.pi) % (2 * math.pi) - math.pi
+        error = wrap_angle(math.atan2(point[1] - y, point[0] - x) - th)
         w = max(-self._w_max, min(self._w_max, 2.5 * error))
         v = self._v_max * max(0.0, math.cos(error)) ** 4 if abs(error) < math.pi / 2 else 0.0
         return Action(v, w, mode=mode)

@@ -20,7 +20,6 @@ exported and replayed later. The loop never runs on the server's event loop; the
 
 from __future__ import annotations
 
-import math
 import queue
 import random
 import threading
@@ -34,6 +33,7 @@ import numpy as np
 
 from app.live.scene import IN_VIEW, REVEALED, RIGHT, UNSEEN, WRONG, LaneView, ObserverScene, lane_colour_hex
 from sim.episode import Episode, StepResult
+from sim.geometry import wrap_angle
 from sim.interface import Classify, Observe
 from sim.log import EpisodeLog, end_row, header_row, step_row
 from sim.metrics import ETA_MIN_D_M, MetricsAccumulator
@@ -180,7 +180,7 @@ class Lane:
     def drawn_pose(self, alpha: float) -> tuple[float, float, float]:
         """The pose a fraction `alpha` of the way from the previous step's to this one's."""
         (x0, y0, a0), (x1, y1, a1) = self.prev_pose, self.pose
-        turn = (a1 - a0 + math.pi) % (2 * math.pi) - math.pi
+        turn = wrap_angle(a1 - a0)
         return (x0 + alpha * (x1 - x0), y0 + alpha * (y1 - y0), a0 + alpha * turn)
 
     def target_states(self) -> np.ndarray:

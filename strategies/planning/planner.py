@@ -68,8 +68,10 @@ import numpy as np
 from ortools.sat.python import cp_model  # noqa: F401
 
 from sim.interface import Action, Classify, Observation, Observe, TaskInfo
-from strategies.frontier import OCCUPIED, UNKNOWN, FrontierExplore, FrontierParams, OccupancyGrid, _front_gap
-from strategies.params import params_to_dict
+from strategies.frontier import FrontierExplore, FrontierParams
+from strategies.motion import Backoff, Corridor, Drive, Progress, Wander, heading_error, next_waypoint
+from strategies.occupancy import OCCUPIED, UNKNOWN, OccupancyGrid
+from strategies.params import check_fields, params_to_dict
 from strategies.planning import roadmap as rm
 from strategies.planning.budget import BudgetInstance, BudgetPlan, solve_budget
 from strategies.planning.values import information_value_matrix
@@ -115,32 +117,12 @@ class PlannerParams:
     explore_ban_radius_m: float = 0.5  # a frontier goal not reached (no progress): banned within this
 
     def __post_init__(self) -> None:
-        for name in ("w_B", "w_D", "w_J", "margin_m"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"PlannerParams.{name} must be >= 0, got {getattr(self, name)!r}")
-        for name in (
-            "replan_time_limit_s",
-            "cell_m",
-            "grid_side_m",
-            "lookahead_m",
-            "waypoint_reached_m",
-            "explore_ban_radius_m",
-        ):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"PlannerParams.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in (
-            "n_samples",
-            "k_neighbors",
-            "observe_angles",
-            "replan_workers",
-            "min_replan_steps",
-            "stuck_steps",
-            "give_up_after",
-            "backoff_steps",
-            "explore_replan_steps",
-        ):
-            if getattr(self, name) < 1:
-                raise ValueError(f"PlannerParams.{name} must be >= 1, got {getattr(self, name)!r}")
+        check_fields(self, "PlannerParams", ("w_B", "w_D", "w_J", "margin_m"), lambda v: v >= 0, ">= 0")
+        positive = ("replan_time_limit_s", "cell_m", "grid_side_m", "lookahead_m", "waypoint_reached_m")
+        check_fields(self, "PlannerParams", (*positive, "explore_ban_radius_m"), lambda v: v > 0, "> 0")
+        counts = ("n_samples", "k_neighbors", "observe_angles", "replan_workers", "min_replan_steps")
+        counts += ("stuck_steps", "give_up_after", "backoff_steps", "explore_replan_steps")
+        check_fields(self, "PlannerParams", counts, lambda v: v >= 1, ">= 1")
         if not self.observe_radius_fracs or not all(0 < f <= 1 for f in self.observe_radius_fracs):
             raise ValueError(
                 "PlannerParams.observe_radius_fracs must be fractions in (0, 1], "
@@ -159,10 +141,6 @@ class PlanStep:
     target_id: str
     reads: int  # features to read there (k_i ≥ 1)
     pose_m: tuple[float, float]  # where to stand
-
-
-def _wrap(angle_rad: float) -> float:
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class RoadmapPlanner:
@@ -193,8 +171,16 @@ class RoadmapPlanner:
         self._w_max = task.agent.max_turn_rate_radps
         self._clearance_m = task.agent.radius_m + p.margin_m
         self._angles = np.asarray(task.depth_angles_rad, dtype=float)
-        self._ray_ahead = np.cos(self._angles)
-        self._ray_side = np.abs(np.sin(self._angles))
+        self._corridor = Corridor(task)
+        self._drive = Drive(
+            speed_mps=self._v_max,
+            turn_rate_radps=self._w_max,
+            turn_gain=p.turn_gain,
+            turn_in_place_rad=p.turn_in_place_rad,
+            stop_gap_m=p.stop_gap_m,
+            slow_gap_m=p.slow_gap_m,
+        )
+        self._backoff = Backoff(p.backoff_steps, p.backoff_speed_frac * self._v_max)
         self._front_gap_m = math.inf
         self.grid_: OccupancyGrid | None = None  # online map (and frontiers), made at the first observation
         self._free: rm.FreeSpace | None = None
@@ -211,16 +197,14 @@ class RoadmapPlanner:
         self._replan = True
         self._last_replan_k = -(10**9)
         self._in_contact = False
-        self._progress_ref = (0.0, 0.0, 0)
+        self._progress = Progress(p.stuck_steps, p.stuck_m)  # toward the current target's pose
         self._leg_target: str | None = None
-        self._backoff_left = 0
         self._explore_k = -(10**9)
-        self._explore_ref = (0.0, 0.0, -(10**9))  # (x, y, k) the explore progress is measured from
+        self._explore_progress = Progress(p.stuck_steps, p.stuck_m, k=-(10**9))  # toward a frontier
         self._explore_last_k = -(10**9)  # the last step spent exploring
         self._no_frontier = False  # the last frontier search found none
         self._forgiven = False  # given-up targets planned once more since the frontiers ran out
-        self._rng = np.random.default_rng(seed)  # the wander's headings
-        self._wander_heading: float | None = None
+        self._wander = Wander(np.random.default_rng(seed), p.stop_gap_m + 0.1)
 
     # --------------------------------------------------------------------------------------------
     def act(self, obs: Observation) -> Action:
@@ -271,7 +255,7 @@ class RoadmapPlanner:
     # sensing --------------------------------------------------------------------------------------
     def _sense(self, obs: Observation) -> None:
         x, y, theta = obs.pose
-        self._front_gap_m = self._front_gap(obs.depth_m)
+        self._front_gap_m = self._corridor.free_m(obs.depth_m)
         for v in obs.visible:
             pos = (
                 x + v.range_m * math.cos(theta + v.bearing_rad),
@@ -438,7 +422,7 @@ class RoadmapPlanner:
         step = self.plan_[0]
         if step.target_id != self._leg_target:  # progress is judged per target, across re-plans
             self._leg_target = step.target_id
-            self._progress_ref = (obs.pose[0], obs.pose[1], obs.k)
+            self._progress.restart(obs.pose[0], obs.pose[1], obs.k)
         if first_leg:
             nodes = rm.path_nodes(self._pred_start, self._chosen[step.target_id])
             pts = self._graph.nodes_m[nodes]
@@ -467,12 +451,10 @@ class RoadmapPlanner:
     # motion ---------------------------------------------------------------------------------------
     def _stuck(self, x: float, y: float, k: int) -> None:
         """No progress toward the current pose (`stuck_m` in `stuck_steps`): a failure there; plan again."""
-        rx, ry, rk = self._progress_ref
-        if k - rk < self._p.stuck_steps:
+        if not self._progress.stalled(x, y, k):
             return
-        self._progress_ref = (x, y, k)
         at_pose = bool(self._path) and math.dist(self._path[-1], (x, y)) <= self._p.waypoint_reached_m
-        if math.hypot(x - rx, y - ry) < self._p.stuck_m and self.plan_ and self._path and not at_pose:
+        if self.plan_ and self._path and not at_pose:
             tid = self.plan_[0].target_id
             self._failures[tid] = self._failures.get(tid, 0) + 1
             self._replan = True
@@ -480,28 +462,23 @@ class RoadmapPlanner:
 
     def _go(self, obs: Observation, step: PlanStep) -> Action:
         p = self._p
-        x, y, theta = obs.pose
+        x, y, _ = obs.pose
         path = self._path
-        while self._path_i < len(path) - 1 and math.dist(path[self._path_i], (x, y)) < p.lookahead_m:
-            self._path_i += 1
+        self._path_i = next_waypoint(path, self._path_i, x, y, p.lookahead_m)
         if path and math.dist(path[-1], (x, y)) > p.waypoint_reached_m:
-            gx, gy = path[self._path_i]
-            error = _wrap(math.atan2(gy - y, gx - x) - theta)
-            if self._backoff_left > 0:
-                self._backoff_left -= 1
-                return Action(-p.backoff_speed_frac * self._v_max, 0.0, mode="plan-go")
-            if self._front_gap_m <= p.stop_gap_m and abs(error) <= p.turn_in_place_rad:
+            error = heading_error(obs.pose, *path[self._path_i])
+            if self._backoff.step():
+                return Action(self._backoff.velocity_mps, 0.0, mode="plan-go")
+            if self._drive.blocked(error, self._front_gap_m):
                 # The way is shut (a wall the map did not have, or a corner cut too close): back off
                 # (the way the agent came is free), then plan on the map as it is now.
-                self._backoff_left = p.backoff_steps - 1
                 self._replan = True
-                return Action(-p.backoff_speed_frac * self._v_max, 0.0, mode="plan-go")
-            return Action(*self._steer(error), mode="plan-go")
+                return Action(self._backoff.start(), 0.0, mode="plan-go")
+            return Action(*self._drive.steer(error, self._front_gap_m), mode="plan-go")
         # At the pose: face the target. Facing it and still not in S_I counts as a failure here.
-        tx, ty = self.targets_[step.target_id]
-        error = _wrap(math.atan2(ty - y, tx - x) - theta)
+        error = heading_error(obs.pose, *self.targets_[step.target_id])
         if abs(error) > p.face_tolerance_rad:
-            return Action(0.0, max(-self._w_max, min(self._w_max, p.turn_gain * error)), mode="plan-go")
+            return Action(0.0, self._drive.turn(error), mode="plan-go")
         self._failures[step.target_id] = self._failures.get(step.target_id, 0) + 1
         self._replan = True
         self._last_replan_k = -(10**9)
@@ -509,37 +486,21 @@ class RoadmapPlanner:
         self._path = []
         return Action(0.0, 0.0, mode="plan-go")
 
-    def _front_gap(self, depth_m: np.ndarray) -> float:
-        """How far the body can drive straight ahead before touching what a depth ray hit (the frontier
-        agent's compiled loop: the same numbers as numpy's here, at ~1/30 of the cost every step)."""
-        reach = self._task.agent.radius_m + 0.02
-        return float(_front_gap(depth_m, self._ray_ahead, self._ray_side, self._task.passive.radius_m, reach))
-
-    def _steer(self, error: float) -> tuple[float, float]:
-        """Turn-then-go: turn in place beyond `turn_in_place_rad`; slow down as the way ahead closes."""
-        p = self._p
-        w = max(-self._w_max, min(self._w_max, p.turn_gain * error))
-        if abs(error) > p.turn_in_place_rad or self._front_gap_m <= p.stop_gap_m:
-            return 0.0, w
-        slow = min(1.0, (self._front_gap_m - p.stop_gap_m) / (p.slow_gap_m - p.stop_gap_m))
-        return self._v_max * math.cos(error) ** 2 * slow, w
-
     def _idle(self, obs: Observation) -> Action:
         if not self.explore:
             return Action(0.0, self._w_max, mode="plan-scan")
         p = self._p
-        x, y, theta = obs.pose
+        x, y, _ = obs.pose
         k = obs.k
         if k != self._explore_last_k + 1:  # back to exploring: progress is measured from here
-            self._explore_ref = (x, y, k)
+            self._explore_progress.restart(x, y, k)
         self._explore_last_k = k
-        if self._backoff_left > 0:
-            self._backoff_left -= 1
-            return Action(-p.backoff_speed_frac * self._v_max, 0.0, mode="plan-explore")
+        if self._backoff.step():
+            return Action(self._backoff.velocity_mps, 0.0, mode="plan-explore")
         due = k - self._explore_k >= p.explore_replan_steps
         if self._no_frontier and not due:
             return self._no_frontier_action(obs)
-        if self._path and self._explore_stuck(x, y, k):
+        if self._path and self._explore_progress.stalled(x, y, k):
             gx, gy = self._path[-1]
             self.grid_.ban(gx, gy, p.explore_ban_radius_m)
             due = True
@@ -553,28 +514,15 @@ class RoadmapPlanner:
             self._no_frontier = found is None
             if found is not None:
                 self._forgiven = False
-                self._wander_heading = None
+                self._wander.restart()
         if not self._path:
             return self._no_frontier_action(obs)
-        while (
-            self._path_i < len(self._path) - 1 and math.dist(self._path[self._path_i], (x, y)) < p.lookahead_m
-        ):
-            self._path_i += 1
-        gx, gy = self._path[self._path_i]
-        error = _wrap(math.atan2(gy - y, gx - x) - theta)
-        if self._front_gap_m <= p.stop_gap_m and abs(error) <= p.turn_in_place_rad:
-            self._backoff_left = p.backoff_steps - 1  # blocked: back off, then look for a frontier again
-            self._explore_k = -(10**9)
-            return Action(-p.backoff_speed_frac * self._v_max, 0.0, mode="plan-explore")
-        return Action(*self._steer(error), mode="plan-explore")
-
-    def _explore_stuck(self, x: float, y: float, k: int) -> bool:
-        """Moved less than `stuck_m` over the last `stuck_steps` exploring steps."""
-        rx, ry, rk = self._explore_ref
-        if k - rk < self._p.stuck_steps:
-            return False
-        self._explore_ref = (x, y, k)
-        return math.hypot(x - rx, y - ry) < self._p.stuck_m
+        self._path_i = next_waypoint(self._path, self._path_i, x, y, p.lookahead_m)
+        error = heading_error(obs.pose, *self._path[self._path_i])
+        if self._drive.blocked(error, self._front_gap_m):
+            self._explore_k = -(10**9)  # blocked: back off, then look for a frontier again
+            return Action(self._backoff.start(), 0.0, mode="plan-explore")
+        return Action(*self._drive.steer(error, self._front_gap_m), mode="plan-explore")
 
     def _no_frontier_action(self, obs: Observation) -> Action:
         """No frontier left (priorities 6 and 7 of the module docstring)."""
@@ -590,14 +538,8 @@ class RoadmapPlanner:
                 return Action(0.0, 0.0, mode="plan-explore")
             self.plan_ = [s for s in self.plan_ if s.target_id != left[0]]
             return Action(0.0, 0.0, self._classify(obs, left[0]), mode="plan-classify")
-        p = self._p
-        theta = obs.pose[2]
-        if self._wander_heading is None:
-            self._wander_heading = float(self._rng.uniform(-math.pi, math.pi))
-        error = _wrap(self._wander_heading - theta)
-        if abs(error) < 0.1 and (self._front_gap_m < p.stop_gap_m + 0.1 or obs.contact):
-            self._wander_heading = float(self._rng.uniform(-math.pi, math.pi))
-        return Action(*self._steer(error), mode="plan-wander")
+        error = self._wander.error(obs.pose[2], self._front_gap_m, obs.contact)
+        return Action(*self._drive.steer(error, self._front_gap_m), mode="plan-wander")
 
     def _classify(self, obs: Observation, target_id: str) -> Classify:
         p = self._interaction.posterior(obs.revealed.get(target_id, ()))

@@ -15,6 +15,7 @@ from sim.geometry import (
     points_in_sector,
     ray_fan_angles,
     segments_hit_edges,
+    wrap_angle,
 )
 
 coord = st.floats(-8, 8, allow_nan=False).filter(lambda x: x == 0 or abs(x) > 1e-6)
@@ -113,3 +114,18 @@ def test_nearest_edge_distance(origin, ws, cutoff):
     got = kernels.nearest_edge_distance(o[0], o[1], cutoff, *split(a, b))
     expected = min(point_segment_distance(o[None], a, b).min(), cutoff)
     assert math.isclose(got, expected, rel_tol=0, abs_tol=1e-9)
+
+
+def test_the_compiled_wrap_is_geometrys_to_the_bit():
+    rng = np.random.default_rng(0)
+    values = np.concatenate(
+        [
+            rng.uniform(-20.0, 20.0, 2000),
+            [0.0, -0.0, math.pi, -math.pi, TAU, -TAU, 3 * math.pi, -math.pi - 1e-16, math.pi - 1e-16, 1e-300],
+        ]
+    )
+    for a in values:
+        assert kernels.wrap_angle_jit(float(a)) == wrap_angle(float(a))
+        assert math.copysign(1.0, kernels.wrap_angle_jit(float(a))) == math.copysign(
+            1.0, wrap_angle(float(a))
+        )

@@ -187,7 +187,7 @@ def test_with_no_frontier_left_the_explorer_searches_only_every_explore_replan_s
     """A closed room, its target behind a wall (never seen): the map is soon complete. The old explorer then
     searched the whole grid for a frontier at every step (and turned in place); now it looks again only
     every `explore_replan_steps`, and wanders meanwhile."""
-    from strategies.frontier import OccupancyGrid
+    from strategies.occupancy import OccupancyGrid
     from tests.sim.conftest import make_scenario
 
     calls = []
