@@ -1,4 +1,4 @@
-"""strategies.fit.passive_rt: choices and response times together (issue 19 item 3). The censored
+"""strategies.fit.passive.rt: choices and response times together. The censored
 likelihood against scipy's, and the fit on a few synthetic participants whose response times come from
 the model: the population constants, λ and the heuristic come back."""
 
@@ -11,15 +11,11 @@ import pytest
 from scipy import stats
 
 from sim.passive_log import PassiveLog, passive_header
-from strategies.fit.passive import (
-    GAMMA_GRID,
-    FitTables,
-    PairModel,
-    fit_passive,
-    group_trials,
-    simulate_heuristic_agent,
-)
-from strategies.fit.passive_rt import RtParams, _rt_loglik, _tables, simulate_rts
+from strategies.fit.passive.analysis import fit_passive
+from strategies.fit.passive.model import GAMMA_GRID, FitTables, PairModel
+from strategies.fit.passive.recovery import simulate_heuristic_agent
+from strategies.fit.passive.rt import RtParams, rt_loglik, rt_table, simulate_rts
+from strategies.fit.passive.trials import group_trials
 from strategies.stimuli import DEFAULT_CUES
 
 MODEL = PairModel(tuple(c.name for c in DEFAULT_CUES), tuple(c.validity for c in DEFAULT_CUES))
@@ -53,7 +49,7 @@ def test_the_censored_likelihood_is_normal_density_and_survival():
     _, (group,) = group_trials([log])
     assert group.censored_patterns.size > 0 and np.isfinite(group.rts_ms).all()
     tables = FitTables.of(MODEL, np.array([1.0, 0.6, 0.2]))
-    t = _tables(tables, group, "ProbGain")
+    t = rt_table(tables, group, "ProbGain")
     theta = RtParams(230.0, 70.0, 55.0)
     used = tables.heuristic["ProbGain"][1]
     for gi in range(3):
@@ -62,7 +58,7 @@ def test_the_censored_likelihood_is_normal_density_and_survival():
         mu, muc = theta.t0_ms + theta.ms_per_feature * x, theta.t0_ms + theta.ms_per_feature * xc
         direct = stats.norm.logpdf(group.rts_ms, mu, theta.sd_ms).sum()
         direct += stats.norm.logsf(500.0, muc, theta.sd_ms).sum()
-        assert _rt_loglik(t, theta, 500.0)[t.index[gi]] == pytest.approx(direct, rel=1e-9)
+        assert rt_loglik(t, theta, 500.0)[t.index[gi]] == pytest.approx(direct, rel=1e-9)
 
 
 @pytest.fixture(scope="module")

@@ -1,11 +1,11 @@
-"""λ from response times: the passive task's choices and response times fitted together (issue 19 item 3).
+"""λ from response times: the passive task's choices and response times fitted together.
 
 Contract: `fit_rt(tables, groups, fits)` takes the `FitTables`, the `TrialGroup`s and their choice-only
-`GroupFit`s of `strategies.fit.passive` and returns a frozen `RtFit`; `simulate_rts` draws response times
+`GroupFit`s (`model`, `trials`, `choices`) and returns a frozen `RtFit`; `simulate_rts` draws response times
 from the same model for recovery. No file I/O here.
 
 Why: on the default cue table the three heuristics realise two choice rules between them over all λ, so
-choices cannot tell λ, nor the heuristics, apart (`strategies.fit.passive`'s docstring). They differ in how
+choices cannot tell λ, nor the heuristics, apart (`choices`' docstring). They differ in how
 many features they read (`decide`'s ``n_used``), and that takes time.
 
 The model — assumed here, beyond the paper (the paper fits choices only and says nothing of how long
@@ -40,21 +40,31 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.special import log_ndtr
 
-from strategies.fit.passive import (
-    HEURISTICS,
+from strategies.fit.passive.choices import GroupFit
+from strategies.fit.passive.model import HEURISTICS, FitTables
+from strategies.fit.passive.profile import (
     LR_95,
-    FitTables,
-    GroupFit,
-    TrialGroup,
-    _lambda_range,
-    _log_mean_exp,
-    _not_identified,
-    _plateau,
-    _winner,
     lambda_of,
+    lambda_range,
+    log_mean_exp,
+    not_identified,
+    plateau,
+    winner,
 )
+from strategies.fit.passive.trials import TrialGroup
 
-__all__ = ["RtFit", "RtGroupFit", "RtHeuristicFit", "RtLevelFit", "RtParams", "fit_rt", "simulate_rts"]
+__all__ = [
+    "RtFit",
+    "RtGroupFit",
+    "RtHeuristicFit",
+    "RtLevelFit",
+    "RtParams",
+    "RtTable",
+    "fit_rt",
+    "rt_loglik",
+    "rt_table",
+    "simulate_rts",
+]
 
 _LOG_2PI = math.log(2 * math.pi)
 
@@ -122,7 +132,7 @@ class RtFit:
 
 
 @dataclass(frozen=True)
-class _Table:
+class RtTable:
     """One group × heuristic: the distinct n_used vectors over the γ grid, as sufficient statistics."""
 
     index: np.ndarray  # (γ,) -> row
@@ -131,7 +141,7 @@ class _Table:
     censored: np.ndarray  # (rows, n_cues + 1): timed-out trials by n_used
 
 
-def _tables(tables: FitTables, group: TrialGroup, name: str) -> _Table:
+def rt_table(tables: FitTables, group: TrialGroup, name: str) -> RtTable:
     used = tables.heuristic[name][1]
     rts = group.rts_ms if group.rts_ms is not None else np.full(group.n_answered, math.nan)
     has = np.isfinite(rts)
@@ -148,10 +158,10 @@ def _tables(tables: FitTables, group: TrialGroup, name: str) -> _Table:
     counts = np.zeros((len(rows), tables.model.n_cues + 1))
     for r in range(len(rows)):
         counts[r] = np.bincount(xc[r], minlength=tables.model.n_cues + 1)
-    return _Table(np.asarray(index).reshape(-1), stats, int(has.sum()), counts)
+    return RtTable(np.asarray(index).reshape(-1), stats, int(has.sum()), counts)
 
 
-def _rt_loglik(t: _Table, theta: RtParams, deadline_ms: float) -> np.ndarray:
+def rt_loglik(t: RtTable, theta: RtParams, deadline_ms: float) -> np.ndarray:
     """(rows,): the response-time log-likelihood of each distinct n_used vector."""
     t0, k, sd = theta.t0_ms, theta.ms_per_feature, theta.sd_ms
     sx, sxx, sy, sxy, syy = t.stats.T
@@ -183,7 +193,7 @@ def fit_rt(
         g = by_key[(f.participant, f.deadline_ms)]
         if not f.heuristics or g.deadline_ms is None:
             continue
-        t = [_tables(tables, g, h.name) for h in f.heuristics]
+        t = [rt_table(tables, g, h.name) for h in f.heuristics]
         if t[0].n + t[0].censored.sum() == 0:
             continue
         work.append((f, g, t, np.array([h.profile for h in f.heuristics])))
@@ -192,9 +202,7 @@ def fit_rt(
 
     def joint(theta: RtParams, f, g, t, choice) -> np.ndarray:
         """(heuristics, γ): joint ln L of one group."""
-        return np.array(
-            [choice[i] + _rt_loglik(ti, theta, g.deadline_ms)[ti.index] for i, ti in enumerate(t)]
-        )
+        return np.array([choice[i] + rt_loglik(ti, theta, g.deadline_ms)[ti.index] for i, ti in enumerate(t)])
 
     def objective(v: np.ndarray) -> float:
         theta = _theta(v)
@@ -229,8 +237,8 @@ def fit_rt(
                 t[0].n,
                 int(t[0].censored.sum()),
                 hs,
-                _winner([h.name for h in hs], [h.loglik for h in hs]),
-                _winner([h.name for h in hs], [h.log_evidence for h in hs]),
+                winner([h.name for h in hs], [h.loglik for h in hs]),
+                winner([h.name for h in hs], [h.log_evidence for h in hs]),
             )
         )
     levels = []
@@ -248,7 +256,7 @@ def fit_rt(
                 ms,
                 tuple(out_groups[m].participant for m in members),
                 tuple(hs),
-                _winner([h.name for h in hs], [h.loglik for h in hs]),
+                winner([h.name for h in hs], [h.loglik for h in hs]),
             )
         )
     return RtFit(
@@ -266,21 +274,21 @@ def _heuristic(tables: FitTables, name: str, prof, choice, group: TrialGroup, pa
     t_s = group.deadline_ms / 1000.0
     best = np.flatnonzero(prof >= prof.max() - 1e-9)
     g = int(best[len(best) // 2])
-    plateau = _plateau(prof, gammas, 1e-9)
+    flat_top = plateau(prof, gammas, 1e-9)
     used = tables.heuristic[name][1][g]
     return RtHeuristicFit(
         name=name,
         gamma=float(gammas[g]),
         lambda_s=lambda_of(gammas[g], t_s),
-        gamma_interval=plateau,
-        lambda_interval_s=_lambda_range(*plateau, gammas, t_s),
-        lambda_ci95_s=_lambda_range(*_plateau(prof, gammas, LR_95), gammas, t_s),
+        gamma_interval=flat_top,
+        lambda_interval_s=lambda_range(*flat_top, gammas, t_s),
+        lambda_ci95_s=lambda_range(*plateau(prof, gammas, LR_95), gammas, t_s),
         loglik=float(prof[g]),
         loglik_choice=float(choice[g]),
         loglik_rt=float(prof[g] - choice[g]),
         features_used_mean=float(used[patterns].mean()) if len(patterns) else math.nan,
-        not_identified=_not_identified(prof, gammas, t_s),
-        log_evidence=_log_mean_exp(prof),
+        not_identified=not_identified(prof, gammas, t_s),
+        log_evidence=log_mean_exp(prof),
         profile=prof,
     )
 
