@@ -10,10 +10,11 @@
 | runs.csv, summary.csv, summary.json | `write_runs_csv`, `write_summary_csv`, `write_summary_json` |
 | the journal: the plan, each episode as it ends (resume) | `plan_record`, `journal_line`, `read_journal` |
 
-One task per episode costs Dask about twice the time of a process pool (DESIGN.md §9); with chunks both
-are equal. Jobs carry the loaded `Scenario` and the strategy's parameter instance rather than names and
-paths, so a worker never re-loads a scenario (pickling a chunk pickles its shared scenario once) and a
-remote Dask worker needs no access to the files. No module keeps state: nothing is cached across chunks.
+One task per episode costs Dask about twice the time of a process pool (measured on a 2-core machine);
+with chunks both are equal. Jobs carry the loaded `Scenario` and the strategy's parameter instance rather
+than names and paths, so a worker never re-loads a scenario (pickling a chunk pickles its shared scenario
+once) and a remote Dask worker needs no access to the files. No module keeps state: nothing is cached
+across chunks.
 
 Per-mode time shares: each episode's row has `mode_share_<mode>`, the fraction of its steps whose step
 row has that `mode` label (e.g. AdaptiveSwitch's wall-follow, area-coverage, random-walk, interact,
@@ -38,6 +39,10 @@ The journal (`episodes.jsonl`, JSON Lines) is written before the first episode a
 finished episode (its row, trajectory and traceback), as each chunk finishes: a crash, a kill or Ctrl-C keeps
 every finished episode, and a resumed batch runs only the jobs the journal lacks. Its rows read back as the
 very same values (floats as repr), so a resumed batch gives the rows of an uninterrupted one.
+
+One file, over 600 lines, for one pipeline: the table above is its map, a function per step. The row
+schema (`RUN_COLUMNS`, the mode columns) is made by the running half and read by the writing half, and
+the journal's writer and reader must stay side by side for a resumed batch to repeat an uninterrupted one.
 """
 
 from __future__ import annotations

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from app.commands.fit import load_passive_logs
-from app.commands.fit_passive import run_recover, trial_records
+from app.commands.fit.logs import load_passive_logs
+from app.commands.fit.passive.recovery import run_recover, trial_records
 from sim.passive_log import passive_header, write_passive_log
 from strategies.fit.passive import FitTables, PairModel, fit_passive, simulate_heuristic_agent
 from strategies.stimuli import DEFAULT_CUES

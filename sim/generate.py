@@ -2,7 +2,7 @@
 
 Everything here returns scenario dictionaries in the JSON form of `sim.scenario` (no file I/O); load
 them with `sim.scenario.parse_scenario`. The generator retries target placement until every target is
-observable from reachable free space (`sim.scenario.reachability_report`). Target ids are shuffled
+observable from reachable free space (`sim.reachability.reachability_report`). Target ids are shuffled
 with a fixed seed (`scenario_dict`'s `id_seed`; the generator's own seed), never in placement order.
 """
 
@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 
 from sim.geometry import point_segment_distance, points_in_polygon
-from sim.scenario import default_model_spec, parse_scenario, reachability_report, scenario_json
+from sim.reachability import reachability_report
+from sim.scenario import default_model_spec, parse_scenario, scenario_json
 
 Polygon = list[list[float]]
 

@@ -1,6 +1,6 @@
 """What crosses between the world and whoever decides: actions, observations, task information.
 
-An `Observation` holds only what the agent may know (DESIGN.md §3): its own pose (odometry under fog),
+An `Observation` holds only what the agent may know: its own pose (odometry under fog),
 time, J and R, the targets now in view with their body-frame range and bearing, which of them are in
 S_I, the features it has revealed and the labels it has given, depth ranges across S_P, contact, and
 the obstacle map only in known-map mode. Hidden classes, unrevealed features and out-of-view targets

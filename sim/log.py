@@ -1,4 +1,4 @@
-"""The event log: one schema for human sessions and robot runs (DESIGN.md §7), written as JSON Lines.
+"""The event log: one schema for human sessions and robot runs, written as JSON Lines.
 
 A log is a header row, one row per step, and an end row:
 

@@ -1,4 +1,4 @@
-"""Episode metrics computed from an event log alone (DESIGN.md §2 "Metrics").
+"""Episode metrics computed from an event log alone (the README's table says what each means).
 
 | metric | meaning |
 |---|---|

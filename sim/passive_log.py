@@ -1,4 +1,4 @@
-"""The passive-task log: one row schema for the browser task, the store and the fitting code (DESIGN §7).
+"""The passive-task log: one row schema for the browser task, the store and the fitting code.
 
 A passive log is a header row and one row per trial, as JSON Lines:
 

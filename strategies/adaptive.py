@@ -11,7 +11,7 @@
     20     else:                           Π[1] = β·(b1 + b2 + b3)
     23         Π = normalize(Π);  g ~ Π;   k = 0                  (k = 0 added: see reading 2)
 
-Readings of the printed algorithm (DESIGN.md §3), each marked where it is made below:
+Readings of the printed algorithm, each marked where it is made below:
 1. The loop runs while time is left AND some target is unclassified; the printed "∨" would never stop.
    Here the episode owns that loop: it ends the run when either condition fails.
 2. `k` is reset when a new heuristic is sampled; as printed it never is, so after the first K steps

@@ -28,6 +28,10 @@ score 1 or 0. `RandomWalk` and `ForwardMotion` draw a turn (direction, magnitude
 length; their probabilities marginalise those draws analytically (`_TurnDraw`: the chance that a turn of
 the drawn magnitude has ended by the heading the agent has now reached), and the heading where an observed
 turn stopped is taken as its goal (within the heuristics' own 0.05 rad alignment tolerance).
+
+One file, over 600 lines: the four heuristics are what AdaptiveSwitch switches among and what the fog fit
+replays, each a short class on the shared `Depth` reading and `_TurnDraw` likelihood; side by side, the
+table above is the map, and each heuristic's section is read against the others'.
 """
 
 from __future__ import annotations
@@ -189,7 +193,7 @@ class WallFollow(_Deterministic):
     space and circling would never end, so it drives straight until it meets something and puts that on
     its side.
 
-    Two ways the follower would circle for ever (issue 19), and what it does instead:
+    Two ways the follower would circle for ever, and what it does instead:
 
     - A wall seen far off on the side (clear S_P reaches 5 m) is not steered at: the turn it asks for is
       the full turn rate, a 0.27 m circle at full speed that never gets nearer the wall. Beyond

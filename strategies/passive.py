@@ -28,6 +28,10 @@ Input encoding (what `fit` does with X):
   `sklearn.naive_bayes.CategoricalNB` reads them; k_j = max(max index seen in fit + 1, ``min_categories``);
 - string / object arrays are encoded per column by the sorted unique values seen in fit (``categories_``);
   at predict time a value not seen in fit is an error naming the value and the column.
+
+One file, over 600 lines, for one estimator family: the four estimators differ only in the sort key and
+the count above; the categorical naive Bayes under them (fitting from data or tables, the input checks
+and encodings, `decide`) is their shared private base, which a split would share across files.
 """
 
 from __future__ import annotations

@@ -144,7 +144,7 @@ class _Grid:
         """Block the cells whose centre lies within the inflation radius of these obstacle points. (It
         used to block every cell whose centre was within inflation + half a cell of the centre of the
         point's cell: up to inflation + 0.24 m from the point, which closed lab-3's 0.78 m passage to
-        its 0.3 m wide robot and pinned it there, issue 19.)"""
+        its 0.3 m wide robot and pinned it there.)"""
         if len(points) == 0:
             return
         self._mark_hits(points)
@@ -432,7 +432,7 @@ class SoftmaxMoney:
         Why a straight escape checked against what was hit, not the nearest reachable cell: the
         nearest cell from which a way is known can lie across the wall; the agent used to head for it,
         or straight for the target when none was near, and stayed pressed there (79-97 % of 200 s in
-        contact on webots-b and lab-3, issue 19). The grid cannot say which cells the body reaches from
+        contact on webots-b and lab-3). The grid cannot say which cells the body reaches from
         inside its inflation; the raster of hit points can."""
         gap = np.hypot(*(grid.centres - pos).T)
         ok = (gap <= ESCAPE_M) & ~grid.blocked
@@ -502,7 +502,7 @@ class SoftmaxMoney:
         (`_escape`), else for the nearest clear cell. The body itself is in free space, only its centre
         is nearer a wall than the inflation, so moving away from that wall is always possible. (It used
         to leave along the longest depth ray, which runs along the wall it touches, or into the corner
-        it is in: pinned there for 577 of 600 s, issue 19.)"""
+        it is in: pinned there for 577 of 600 s.)"""
         x, y, _ = obs.pose
         point = self._escape(grid, np.array([x, y]), None)
         if point is None:

@@ -18,7 +18,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sim.generate import box, obstacles_from, place_targets, rect, scenario_dict, wall
-from sim.scenario import parse_scenario, reachability_report
+from sim.reachability import reachability_report
+from sim.scenario import parse_scenario
 
 OUT = Path(__file__).resolve().parents[1] / "sim" / "scenarios"
 T = 0.15  # wall thickness [m]

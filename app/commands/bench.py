@@ -25,9 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-
-def _names(text: str) -> list[str]:
-    return [part.strip() for part in text.split(",") if part.strip()]
+from app.commands.options import comma_separated
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -42,9 +40,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "options given beside it replace the preset's lists.",
     )
     p.add_argument("--preset", help=f"a named experiment: {', '.join(preset_names())}")
-    p.add_argument("--scenarios", type=_names, help="comma-separated scenario names or files")
-    p.add_argument("--strategies", type=_names, help="comma-separated strategy names")
-    p.add_argument("--conditions", type=_names, help="comma-separated conditions, e.g. fog,none,fog+money")
+    p.add_argument("--scenarios", type=comma_separated, help="comma-separated scenario names or files")
+    p.add_argument("--strategies", type=comma_separated, help="comma-separated strategy names")
+    p.add_argument(
+        "--conditions", type=comma_separated, help="comma-separated conditions, e.g. fog,none,fog+money"
+    )
     p.add_argument(
         "--seeds",
         type=int,

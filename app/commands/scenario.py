@@ -72,7 +72,8 @@ def handle_list(args: argparse.Namespace) -> int:
 
 
 def handle_show(args: argparse.Namespace) -> int:
-    from sim.scenario import load_scenario, reachability_cell_m, reachability_report, scenario_json
+    from sim.reachability import reachability_cell_m, reachability_report
+    from sim.scenario import load_scenario, scenario_json
 
     sc = load_scenario(args.scenario)
     if args.json:

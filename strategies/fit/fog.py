@@ -1,4 +1,4 @@
-"""AdaptiveSwitch and ForwardExplore fitted to logged episodes by maximum likelihood (issue 10, item 4).
+"""AdaptiveSwitch and ForwardExplore fitted to logged episodes by maximum likelihood.
 
 Contract: `replay_episode(log, scenario)` rebuilds the observations an agent had at each logged step (the
 log keeps poses and actions, not the depth rays) by running the logged actions through `sim.episode` on
@@ -7,7 +7,7 @@ and `fit_forward` take those replayed episodes and return frozen results: the ma
 parameters (as the strategies' own parameter classes, ready for `strategies.params.save_params`) and each
 episode's log-likelihood. `loglik_adaptive` / `loglik_forward` score given parameters. No file I/O here.
 
-What is scored, per step (DESIGN §4):
+What is scored, per step:
 - the action symbol: the motion class (`strategies.exploration.motion_class`: still, spin left/right,
   forward, arc left/right) and the test decision (none, observe target j, classify j as y). Motion is
   scored by class, not by a density on (v, ω): see `strategies.exploration`'s docstring.
@@ -41,6 +41,10 @@ held at the given base parameters (defaults): they are not fitted.
 ForwardExplore: turn_probability is fitted (bounded 1-D search); the class probabilities of ForwardMotion
 are linear in it (every draw but the turn-start is independent of it), so the heuristic is run once at
 turn_probability 0 and 1 and the likelihood at any p is exact from the two.
+
+One file, over 600 lines: both fits read the same replayed episodes, score the greedy target policies
+alike, mix in the same lapse and raise the same `Flag`s; the AdaptiveSwitch part is most of it (segments,
+the forward algorithm, the K search, in that order below), and this docstring is its map.
 """
 
 from __future__ import annotations

@@ -61,7 +61,7 @@ _SIGN = np.array([1.0, -1.0, -1.0])  # utility = f · (SIGN * β)
 class CandidateModel:
     """The choice set's geometry: the distance within which a target's features can be read."""
 
-    reach_m: float = 1.0  # inside S_I's 1.5 m radius (DESIGN defaults), with room to face the target
+    reach_m: float = 1.0  # inside S_I's 1.5 m radius (the scenarios' default), with room to face the target
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.reach_m) and self.reach_m >= 0):

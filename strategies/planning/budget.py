@@ -57,6 +57,10 @@ complete feasible solution. The search: the bound is the hard part (an open TSP 
 so the workers run the LP with all cuts (linearization level 2, the circuit's subtour cuts): 1 worker
 alone at level 2, 2 workers as [max_lp, default_lp] instead of CP-SAT's default LNS-heavy portfolio
 (measured in benchmarks/bench_budget.py; docs/results_parts/budget.md).
+
+One file, over 600 lines: the problem, its integer units, and the three solvers that must agree on them
+to the unit (the tests hold CP-SAT against the brute force, the benchmark against the MILP); the unit
+conversion and the plan's checks are private to them, and sharing them across files would expose them.
 """
 
 from __future__ import annotations
@@ -94,7 +98,7 @@ def _readonly(array: np.ndarray) -> np.ndarray:
 class BudgetInstance:
     """One re-plan's data (see the module docstring for the conventions).
 
-    Weights (the paper publishes none; DESIGN leaves them to us): w_B = 1 per bit makes V a number of bits.
+    Weights (the paper publishes none; chosen here): w_B = 1 per bit makes V a number of bits.
     The paper's premise is that without information cost "a greedy policy that observes all available
     features for any target is considered optimal" — so the per-feature cost w_J must sit below the value
     of the least informative feature (0.018 bit for the third feature of the human-study model), and the

@@ -43,7 +43,7 @@ The paper's planners have no plan without a detected target; they are given noth
 toward (`stuck_m` in `stuck_steps`: a gap the rays see through but the body does not fit) as Yamauchi
 does, banned within `explore_ban_radius_m`, and look for the frontier again only every
 `explore_replan_steps` once none is left. Without these they stood at such a gap, or turned in place
-searching the whole map for a frontier at every step, with a target left (issue 19: 153 s of spinning).
+searching the whole map for a frontier at every step, with a target left (153 s of spinning in one run).
 With no frontier left, exploring can find nothing more; a target the plan skips or gave up is classified
 at its posterior then (it costs nothing: J does not change), after one more plan for the given-up ones
 from where the agent now is. Readings made here where the paper is silent: one observation pose

@@ -149,7 +149,7 @@ class GridFreeSpace:
     An online occupancy grid only gains occupied cells (a cell once hit stays occupied: `_scan`), so the
     obstacles of a build are those of the last one plus the cells occupied since: the union is made of
     the last union and the new cells' boxes, not of every box again (that union was ~14 of the 23 ms a
-    build took on a 20 m map, the largest cost of prm-explore's re-plans, issue 19). An unchanged grid
+    build took on a 20 m map, the largest cost of prm-explore's re-plans). An unchanged grid
     gives the last `FreeSpace` back. A grid that lost an occupied cell (a hand-made one) is built afresh.
     The result covers the same points as a fresh build (its vertices may differ: collinear ones are not
     merged across builds); tests/strategies/planning/test_roadmap.py checks both.

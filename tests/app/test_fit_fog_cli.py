@@ -45,7 +45,7 @@ def test_fit_fog_writes_params_report_and_figures_that_bench_runs(adaptive_log, 
     stdout = captured.out
     params = load_params("adaptive-switch", AdaptiveSwitchParams, out)
     assert code == 0 and f"AdaptiveSwitch: K={params.K} " in stdout
-    # issue 19: on these logs the first restart of each run does not show and the old search took K = 20;
+    # on these logs the first restart of each run does not show and the old search took K = 20;
     # K = 40 is on no grid, and the votes of later timeouts (divisors) and the refinement find it
     assert params.K == 40
     forward = load_params("forward-explore", ForwardExploreParams, tmp_path / "params.forward-explore.json")

@@ -5,7 +5,8 @@ import re
 from pathlib import Path
 
 from sim.episode import Episode
-from sim.scenario import parse_scenario, reachability_report
+from sim.reachability import reachability_report
+from sim.scenario import parse_scenario
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "scenarios.md"
 

@@ -1,7 +1,8 @@
 import pytest
 
 from sim.generate import generate_rooms_and_corridors, wall
-from sim.scenario import load_scenario, parse_scenario, reachability_report
+from sim.reachability import reachability_report
+from sim.scenario import load_scenario, parse_scenario
 
 
 def test_wall_with_doors_leaves_gaps():

@@ -3,11 +3,11 @@ import json
 
 import pytest
 
+from sim.reachability import reachability_report
 from sim.scenario import (
     ScenarioError,
     load_scenario,
     parse_scenario,
-    reachability_report,
     scenario_json,
     shipped_scenarios,
 )
@@ -58,7 +58,7 @@ def test_load_by_path(tmp_path):
     path.write_text(json.dumps(scenario_data()))
     sc = load_scenario(str(path))
     assert sc.id == "tiny" and sc.source == str(path)
-    # Defaults of DESIGN.md §2 are filled in.
+    # The defaults are filled in.
     assert sc.agent.radius_m == 0.2 and sc.sensors.passive.radius_m == 5.0 and sc.dt_s == 0.1
 
 

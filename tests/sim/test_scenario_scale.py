@@ -12,16 +12,8 @@ import pytest
 
 from sim.generate import generate_rooms_and_corridors
 from sim.geometry import point_segment_distance, points_in_polygon, segments_hit_edges
-from sim.scenario import (
-    MAX_REACHABILITY_CELLS,
-    ScenarioError,
-    load_scenario,
-    parse_scenario,
-    reachability_cell_m,
-    reachability_report,
-    scenario_json,
-    shipped_scenarios,
-)
+from sim.reachability import MAX_REACHABILITY_CELLS, reachability_cell_m, reachability_report
+from sim.scenario import ScenarioError, load_scenario, parse_scenario, scenario_json, shipped_scenarios
 
 
 def reference_report(scenario, active_radius_m=None, cell_m=0.1):

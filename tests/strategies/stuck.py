@@ -17,8 +17,8 @@ Thresholds, and why (the figures are in docs/results.md, "Robots: no stuck robot
   and condition of the conformance test) the navigating strategies touch walls on a few per cent of
   their steps at most; the reactive heuristics graze walls more: random-walk up to 23 % of an episode's
   steps, area-coverage 21 % (lab-2 under time pressure, the crowded lab layout). A robot pinned
-  against a wall is in contact on 26-97 % of its steps (softmax-money before issue 19: 79 % on
-  webots-b-13, 97 % on lab-3; the issue's 5,772 of 6,000).
+  against a wall is in contact on 26-97 % of its steps (softmax-money once: 79 % on
+  webots-b-13, 97 % on lab-3; 5,772 of 6,000 in one run).
 - `NO_PROGRESS_S = 60`, `STILL_RADII = 5` (1 m for the 0.2 m robot, 0.75 m in the lab boxes). Moving
   five body radii away means going somewhere; wandering over ground already seen does not count as
   stuck (a random explorer does that), and the lab boxes are 3 m long, hence body radii, not metres.
@@ -166,7 +166,8 @@ class PillarWorld:
             place_targets,
             scenario_dict,
         )
-        from sim.scenario import parse_scenario, reachability_report
+        from sim.reachability import reachability_report
+        from sim.scenario import parse_scenario
 
         base = generate_rooms_and_corridors(
             self.seed,
@@ -209,7 +210,7 @@ class PillarWorld:
         raise ValueError(f"{self.id}: no pillar draw kept every target observable")
 
 
-# Chosen before any strategy was run on them (issue 19): rooms of the default generator, fewer and
+# Chosen before any strategy was run on them: rooms of the default generator, fewer and
 # wider rooms, and one hall; each with pillars.
 PILLAR_WORLDS = (
     PillarWorld(seed=1, targets=12, rows=2, cols=3, width_m=20.0, height_m=20.0, pillars=6),

@@ -77,7 +77,7 @@ PILLAR = [[(3.8, 2.8), (4.2, 2.8), (4.2, 3.2), (3.8, 3.2)]]  # a 0.4 m column in
 @pytest.mark.parametrize("condition", ["none", "fog"])
 def test_wall_follow_leaves_a_pillar_it_has_gone_round(condition):
     # Start with the pillar ahead on the right: the follower takes it as its wall and goes round it, and
-    # the old one did so for ever (issue 19: 176 collisions in every seed), 0.45 m from its centre.
+    # the old one did so for ever (176 collisions in every seed), 0.45 m from its centre.
     # Once round, it must leave it for the rest of the room, and not come back to circle it.
     _ep, poses = drive(
         lambda t: WallFollow(t),

@@ -50,8 +50,8 @@ def test_params_round_trip_through_the_registry():
 def test_it_gets_off_a_wall_it_starts_pressed_against(start):
     """Pressed into a corner (or against a wall, facing into it) under fog, with nothing detected: its
     centre is inside the walls' inflation, so no cell is reachable to explore to. It used to leave along
-    the longest depth ray, into the corner: pinned there with v = 0.45 m/s for the whole run (issue 19:
-    577 of 600 s in contact). It must get clear of the walls within a few seconds."""
+    the longest depth ray, into the corner: pinned there with v = 0.45 m/s for the whole run
+    (577 of 600 s in contact). It must get clear of the walls within a few seconds."""
     from tests.sim.conftest import make_scenario
 
     scenario = make_scenario(width=6.0, height=4.0, targets=((5.5, 3.5),), obstacles=[], start=start)
@@ -64,7 +64,7 @@ def test_it_gets_off_a_wall_it_starts_pressed_against(start):
     assert max(math.dist(row["pose"][:2], start[:2]) for row in steps) > 1.5
 
 
-# The episodes the conformance test excused until issue 19 was closed (its seeds: 11 + the condition's
+# The episodes the conformance test once excused (its seeds: 11 + the condition's
 # index in its list). Going to a target — a false alarm next to a wall in lab-3, a target behind a long
 # wall on webots-b — it was pinned against the wall on 79-97 % of 200 s.
 PINNED = [

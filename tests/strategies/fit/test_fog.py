@@ -158,7 +158,7 @@ def test_forward_explore_turn_probability_is_recovered(forward_episodes):
 
 
 def test_the_lapse_is_fitted_not_fixed(forward_episodes):
-    # issue 19: a fixed ε = 0.02 pulled small turn probabilities down; a robot does not lapse at all
+    # a fixed ε = 0.02 pulled small turn probabilities down; a robot does not lapse at all
     fit, fixed = fog.fit_forward(forward_episodes), fog.fit_forward(forward_episodes, lapse=0.02)
     assert fit.lapse_fitted and not fixed.lapse_fitted and fixed.lapse == 0.02
     assert fit.lapse < 0.005 and fit.loglik > fixed.loglik and fit.n_free == fixed.n_free + 1

@@ -164,7 +164,7 @@ def _enclosure_scenario():
 
 @pytest.mark.parametrize("condition", ["none", "fog"])
 def test_the_explorer_does_not_stand_or_spin_with_a_target_left(condition):
-    """Issue 19: prm-explore stood at a gap it could see through, or turned in place once no frontier was
+    """prm-explore used to stand at a gap it could see through, or turn in place once no frontier was
     left, for the rest of the run with a target unclassified (here: 259 s of 300 from t = 41 s in the
     clear, 166 s under fog). A frontier goal it makes no progress toward is banned; with no frontier
     left it classifies what it has detected (t1, unreachable) or wanders."""
@@ -212,7 +212,7 @@ def test_with_no_frontier_left_the_explorer_searches_only_every_explore_replan_s
 
 
 def test_the_explorers_incremental_free_space_plans_as_a_fresh_one_does(monkeypatch):
-    """prm-explore re-plans on `GridFreeSpace`, which carries the last union over (issue 19: its wall time).
+    """prm-explore re-plans on `GridFreeSpace`, which carries the last union over (for its wall time).
     With every build made afresh instead, the episode must be the same, row for row."""
     from strategies.planning import roadmap as rm
     from tests.strategies.stuck import PILLAR_WORLDS, pillar_scenario

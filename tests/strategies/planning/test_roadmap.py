@@ -196,8 +196,8 @@ def test_parallel_edges_count_once_at_their_shortest_in_both_backends():
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_the_grid_free_space_is_the_union_of_its_occupied_row_runs(seed):
-    """The runs of occupied cells are found in whole arrays (issue 19: one Python-level box per run was
-    half of prm-explore's time): the obstacles are exactly the union of one box per row run, as before."""
+    """The runs of occupied cells are found in whole arrays (one Python-level box per run was half of
+    prm-explore's time): the obstacles are exactly the union of one box per row run, as before."""
     rng = np.random.default_rng(seed)
     states = rng.choice([0, 1, 2], size=(40, 60), p=[0.3, 0.5, 0.2]).astype(np.int8)
     states[0, 0] = 1  # something known
@@ -227,7 +227,7 @@ def _fresh(states: np.ndarray, **kwargs) -> rm.FreeSpace:
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_a_growing_grid_gives_the_free_space_a_fresh_build_gives(seed):
-    """`GridFreeSpace` carries the last union over (issue 19: the union of every box again was the largest
+    """`GridFreeSpace` carries the last union over (the union of every box again was the largest
     cost of prm-explore's re-plans): as the known and occupied cells grow, each build covers the same
     points as a fresh one, an unchanged grid gives the last result back, and a grid that lost an occupied
     cell is built afresh."""

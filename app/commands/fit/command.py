@@ -7,8 +7,9 @@ LOGS are JSON Lines files, or `session:ID` for a session in the store (`--data-d
 `export` takes them): its episodes (or, for `passive`, its passive trials with the session's cue table) are
 written as the same JSON Lines `export` writes and read by the same reader as files.
 
-Each analysis lives in `app.commands.fit_<analysis>` (the fitting itself in `strategies.fit.<analysis>`;
-files are read and written here, in `app`) and exposes four functions:
+Each analysis lives in `app.commands.fit.<analysis>` (the fitting itself in `strategies.fit.<analysis>`;
+files are read and written here, in `app`; the logs are read by `app.commands.fit.logs`) and exposes four
+functions:
 
     add_fit_arguments(parser)       the options of `fit <analysis>` beyond LOGS, --out and --figures
     run_fit(args) -> int            args.logs: list[Path], args.out: Path, args.figures: Path | None
@@ -25,6 +26,7 @@ from importlib import import_module
 from pathlib import Path
 
 from app.commands.import_cmd import add_database_options
+from app.commands.options import nonnegative_int
 
 ANALYSES = {
     "passive": "passive task: decision-model enumeration over cue subsets and λ of the heuristics, from "
@@ -36,7 +38,7 @@ ANALYSES = {
 
 
 def _module(analysis: str):
-    return import_module(f"app.commands.fit_{analysis}")
+    return import_module(f"app.commands.fit.{analysis}")
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -66,7 +68,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     for name, help_text in ANALYSES.items():
         p = which.add_parser(name, help=f"recovery of: {help_text}", description=f"Recovery of: {help_text}")
         p.add_argument("--agents", type=int, default=50, help="number of simulated agents (default 50)")
-        p.add_argument("--seed", type=int, default=0, help="seed of the drawn parameters (default 0)")
+        p.add_argument(
+            "--seed", type=nonnegative_int, default=0, help="seed of the drawn parameters (default 0)"
+        )
         p.add_argument("--out", type=Path, required=True, help="output folder (CSV, JSON, PNG)")
         module = _module(name)
         module.add_recover_arguments(p)
@@ -130,56 +134,3 @@ def _write_passive_session(store, session_id: str, path: Path) -> None:
         group=meta.get("group"),
     )
     write_passive_log(path, header, store.passive_trials(session_id))
-
-
-def load_episode_logs(paths: list[Path]) -> list:
-    """Every episode of the given JSON Lines files (a file may hold several: `export` writes a session's
-    episodes one after another), in order; a file that is not an episode log is a ValueError naming it."""
-    from app.store.rows import read_jsonl
-
-    logs = []
-    for path in paths:
-        if _first_row_type(path) == "passive_header":
-            raise ValueError(f"{path}: a passive-task log; this analysis reads episode logs")
-        logs.extend(episode.log for episode in read_jsonl(path).episodes)
-    return logs
-
-
-def load_passive_logs(paths: list[Path]) -> list:
-    """The passive logs (`sim.passive_log`) of the given files, one per file. A trial the fit cannot use
-    (`strategies.fit.passive.check_trial`: an unknown phase, a deadline that is not positive, a response
-    on a timed-out or interrupted trial) is a ValueError naming the file, its line and the value."""
-    from sim.passive_log import read_passive_log
-    from strategies.fit.passive import check_trial
-
-    logs = []
-    for path in paths:
-        log = read_passive_log(path)
-        lines = None
-        for i, trial in enumerate(log.trials):
-            problem = check_trial(trial)
-            if problem is not None:
-                lines = lines or _row_lines(path)
-                raise ValueError(f"{path}:{lines[i + 1]}: {problem}")
-        logs.append(log)
-    return logs
-
-
-def _row_lines(path: Path) -> list[int]:
-    """The line number of each non-blank line (the rows `read_passive_log` reads, in order)."""
-    with open(path, encoding="utf-8") as f:
-        return [n for n, line in enumerate(f, 1) if line.strip()]
-
-
-def _first_row_type(path: Path) -> str | None:
-    import json
-
-    with open(path, encoding="utf-8", errors="replace") as f:
-        for line in f:
-            if line.strip():
-                try:
-                    row = json.loads(line)
-                except json.JSONDecodeError:
-                    return None
-                return row.get("type") if isinstance(row, dict) else None
-    return None

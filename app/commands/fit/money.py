@@ -26,8 +26,9 @@ plain parameter file `softmax-money.<condition>.json` per condition.
 
 `fit recover money` draws ω_B, ω_D, ω_J and τ per agent, runs each `softmax-money` agent through
 `sim.runner.run_episode` with a `JsonlWriter` into DIR/logs/ (or --logs), reads the logs back through
-`fit.load_episode_logs`, fits each agent alone and writes `agents.csv` (true and recovered), `recovery.csv`
-(Pearson r, bias, RMSE per quantity), `recovery.json` and `recovery.png` (recovered against true).
+`app.commands.fit.logs.load_episode_logs`, fits each agent alone and writes `agents.csv` (true and
+recovered), `recovery.csv` (Pearson r, bias, RMSE per quantity), `recovery.json` and `recovery.png`
+(recovered against true).
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ import json
 import math
 from pathlib import Path
 from typing import Any
+
+from app.commands.options import nonnegative_int, number_at_least
 
 SCHEMA = "treasurehunt.fit.money/1"
 IDENTIFIABLE = (
@@ -54,36 +57,19 @@ UNITS = {
 }
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
-    return value
-
-
-def _reach(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of metres, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0.2):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0.2, got {text!r}")
-    return value
-
-
 def add_fit_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--bootstrap",
-        type=_positive_int,
+        type=nonnegative_int,  # 0: no resampling, no interval
         default=200,
         help="bootstrap resamples of the episodes (default 200)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the bootstrap (default 0)")
     parser.add_argument(
-        "--reach-m", type=_reach, default=1.0, help="distance from which a target is read (default 1.0 m)"
+        "--reach-m",
+        type=number_at_least(0.2, "metres"),  # SoftmaxMoneyParams.reach_m's range
+        default=1.0,
+        help="distance from which a target is read (default 1.0 m)",
     )
     parser.add_argument(
         "--params-condition",
@@ -112,7 +98,7 @@ def _params_of(fit: Any, reach_m: float) -> Any:
 def run_fit(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from app.commands.fit import load_episode_logs
+    from app.commands.fit.logs import load_episode_logs
     from strategies.fit.money import CandidateModel, decisions_by_condition, fit_decisions
     from strategies.params import params_to_dict, save_params
 
@@ -301,7 +287,7 @@ def run_recover(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from app.commands.fit import load_episode_logs
+    from app.commands.fit.logs import load_episode_logs
     from sim.episode import Episode
     from sim.log import JsonlWriter
     from sim.runner import run_episode
@@ -313,8 +299,6 @@ def run_recover(args: argparse.Namespace) -> int:
         raise ValueError(f"--agents must be >= 3 for a correlation, got {args.agents}")
     if args.episodes_per_agent < 1:
         raise ValueError(f"--episodes-per-agent must be >= 1, got {args.episodes_per_agent}")
-    if args.seed < 0:
-        raise ValueError(f"--seed must be >= 0, got {args.seed}")
     scenario = load_scenario(args.scenario)
     logs_dir = args.logs if args.logs is not None else args.out / "logs"
     logs_dir.mkdir(parents=True, exist_ok=True)

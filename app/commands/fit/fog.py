@@ -41,29 +41,11 @@ import sys
 import time
 from pathlib import Path
 
+from app.commands.options import open_unit_interval, positive_int, positive_ints
+
 REPORT_SCHEMA = "treasurehunt.fit.fog/1"
 RECOVERY_SCENARIOS = "webots-a-7,webots-b-7,matlab-1,matlab-2,matlab-3,matlab-4"
 _NAMES = {1: "wall-follow", 2: "area-coverage", 3: "random-walk"}
-
-
-def _ints(text: str) -> list[int]:
-    try:
-        values = [int(part) for part in text.split(",") if part.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
-    if not values or min(values) < 1:
-        raise argparse.ArgumentTypeError(f"expected integers >= 1, got {text!r}")
-    return values
-
-
-def _lapse(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}") from None
-    if not 0 < value < 1:
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}")
-    return value
 
 
 def add_fit_arguments(parser: argparse.ArgumentParser) -> None:
@@ -71,13 +53,13 @@ def add_fit_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument(
         "--k-grid",
-        type=_ints,
+        type=positive_ints,
         default=list(DEFAULT_K_GRID),
         help=f"values of K tried (profile likelihood; default {','.join(map(str, DEFAULT_K_GRID))})",
     )
     parser.add_argument(
         "--lapse",
-        type=_lapse,
+        type=open_unit_interval,
         default=None,
         help="hold the lapse rate ε at this value (default: ε is fitted, from a start at "
         f"{DEFAULT_LAPSE}, within (1e-4, 0.5))",
@@ -108,7 +90,9 @@ def add_recover_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--condition", default="fog", help="condition of the episodes (default fog; e.g. fog+time=300)"
     )
-    parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: 2 or fewer)")
+    parser.add_argument(
+        "--jobs", type=positive_int, default=None, help="worker processes (default: 2 or fewer)"
+    )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -135,7 +119,7 @@ def _resolve(header: dict, given: dict, source: str):
 
 def replay_logs(paths: list[Path], scenario_files: list[str], progress=None) -> list:
     """Every episode of `paths`, replayed (`strategies.fit.fog.ReplayedEpisode`), with clear errors."""
-    from app.commands.fit import load_episode_logs
+    from app.commands.fit.logs import load_episode_logs
     from strategies.fit.fog import replay_episode
 
     given = _scenarios(scenario_files)

@@ -28,7 +28,7 @@ import csv
 import json
 from pathlib import Path
 
-from app.commands import fit
+from app.commands.options import nonnegative_int
 
 
 def add_fit_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,7 +41,9 @@ def add_fit_arguments(parser: argparse.ArgumentParser) -> None:
         "delay_steps = selected lag - 1 (for --params)",
     )
     parser.add_argument("--base", default="forward-explore", help="base strategy named in those files")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the permutations (default 0)")
+    parser.add_argument(
+        "--seed", type=nonnegative_int, default=0, help="seed of the permutations (default 0)"
+    )
 
 
 def _test_options(parser: argparse.ArgumentParser) -> None:
@@ -80,9 +82,10 @@ def _fit_options(args: argparse.Namespace) -> dict:
 
 
 def run_fit(args: argparse.Namespace) -> int:
+    from app.commands.fit.logs import load_episode_logs
     from strategies.fit.lag import fit_lag
 
-    logs = fit.load_episode_logs(args.logs)
+    logs = load_episode_logs(args.logs)
     result = fit_lag(logs, **_fit_options(args), seed=args.seed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result.to_document(), indent=1) + "\n", encoding="utf-8")
