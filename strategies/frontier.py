@@ -56,7 +56,16 @@ import numpy as np
 
 from sim.geometry import wrap_angle
 from sim.interface import Action, Observation, TaskInfo
-from strategies.motion import Backoff, Corridor, Drive, Progress, Wander, heading_error, next_waypoint
+from strategies.motion import (
+    Backoff,
+    Corridor,
+    Drive,
+    Progress,
+    Wander,
+    check_stop_gaps,
+    heading_error,
+    next_waypoint,
+)
 from strategies.occupancy import OccupancyGrid
 from strategies.params import check_fields, params_to_dict
 from strategies.targets import TargetPolicyFields
@@ -108,10 +117,7 @@ class FrontierParams(TargetPolicyFields):  # plus π_I's and π_P's fields
             lambda v: v >= 1,
             ">= 1",
         )
-        if not self.slow_gap_m > self.stop_gap_m:
-            raise ValueError(
-                f"FrontierParams.slow_gap_m ({self.slow_gap_m!r}) must be > stop_gap_m ({self.stop_gap_m!r})"
-            )
+        check_stop_gaps("FrontierParams", self)
         if self.grid_side_m / self.cell_m > 4000:
             raise ValueError(
                 f"FrontierParams: grid_side_m / cell_m = {self.grid_side_m / self.cell_m:g} cells a side "
@@ -142,15 +148,8 @@ class FrontierExplore:
         self._radius_m = task.agent.radius_m
         self._min_goal_m = min(p.min_goal_m, self._range_m)
         self._corridor = Corridor(task)
-        self._drive = Drive(
-            speed_mps=self._v_max,
-            turn_rate_radps=self._w_max,
-            turn_gain=p.turn_gain,
-            turn_in_place_rad=p.turn_in_place_rad,
-            stop_gap_m=p.stop_gap_m,
-            slow_gap_m=p.slow_gap_m,
-            shut_at_stop_gap=False,  # `<`, as this agent was written (`Drive` says why `<=` is right)
-        )
+        # `<` at the stop gap, as this agent was written (`Drive` says why `<=` is right).
+        self._drive = Drive.of(p, self._v_max, self._w_max, shut_at_stop_gap=False)
         self._backoff = Backoff(p.backoff_steps, p.backoff_speed_frac * self._v_max)
         self._progress = Progress(p.stuck_steps, p.stuck_m)
         self._wander = Wander(np.random.default_rng(seed), p.stop_gap_m + 0.1)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numba
 import numpy as np
@@ -61,6 +62,23 @@ class Corridor:
         return front_gap(depth_m, self._cos, self._sin, self._range_m, self._reach_m)
 
 
+class DriveParams(Protocol):
+    """The fields of an agent's parameters that set its `Drive` (frontier's and the planners' have them)."""
+
+    turn_gain: float
+    turn_in_place_rad: float
+    stop_gap_m: float
+    slow_gap_m: float
+
+
+def check_stop_gaps(owner: str, params: DriveParams) -> None:
+    """For a parameter class's `__post_init__`: the corridor must slow the body before it stops it."""
+    if not params.slow_gap_m > params.stop_gap_m:
+        raise ValueError(
+            f"{owner}.slow_gap_m ({params.slow_gap_m!r}) must be > stop_gap_m ({params.stop_gap_m!r})"
+        )
+
+
 @dataclass(frozen=True)
 class Drive:
     """The steering law: a heading error and the free corridor ahead in, (v, ω) out."""
@@ -76,6 +94,21 @@ class Drive:
     # instead of backing it off). Frontier exploration was written with `<` and keeps it (False) so that
     # its runs repeat bit for bit; the two differ only when the corridor is exactly `stop_gap_m`.
     shut_at_stop_gap: bool = True
+
+    @classmethod
+    def of(
+        cls, params: DriveParams, speed_mps: float, turn_rate_radps: float, *, shut_at_stop_gap: bool = True
+    ) -> Drive:
+        """The drive an agent's parameters set, at its top speed and turn rate."""
+        return cls(
+            speed_mps=speed_mps,
+            turn_rate_radps=turn_rate_radps,
+            turn_gain=params.turn_gain,
+            turn_in_place_rad=params.turn_in_place_rad,
+            stop_gap_m=params.stop_gap_m,
+            slow_gap_m=params.slow_gap_m,
+            shut_at_stop_gap=shut_at_stop_gap,
+        )
 
     def shut(self, free_m: float) -> bool:
         """The corridor ahead is too short to drive into."""

@@ -69,7 +69,16 @@ from ortools.sat.python import cp_model  # noqa: F401
 
 from sim.interface import Action, Classify, Observation, Observe, TaskInfo
 from strategies.frontier import FrontierExplore, FrontierParams
-from strategies.motion import Backoff, Corridor, Drive, Progress, Wander, heading_error, next_waypoint
+from strategies.motion import (
+    Backoff,
+    Corridor,
+    Drive,
+    Progress,
+    Wander,
+    check_stop_gaps,
+    heading_error,
+    next_waypoint,
+)
 from strategies.occupancy import OCCUPIED, UNKNOWN, OccupancyGrid
 from strategies.params import check_fields, params_to_dict
 from strategies.planning import roadmap as rm
@@ -128,10 +137,7 @@ class PlannerParams:
                 "PlannerParams.observe_radius_fracs must be fractions in (0, 1], "
                 f"got {self.observe_radius_fracs!r}"
             )
-        if not self.slow_gap_m > self.stop_gap_m:
-            raise ValueError(
-                f"PlannerParams.slow_gap_m ({self.slow_gap_m!r}) must be > stop_gap_m ({self.stop_gap_m!r})"
-            )
+        check_stop_gaps("PlannerParams", self)
         if not 0 < self.speed_frac <= 1:
             raise ValueError(f"PlannerParams.speed_frac must be in (0, 1], got {self.speed_frac!r}")
 
@@ -172,14 +178,7 @@ class RoadmapPlanner:
         self._clearance_m = task.agent.radius_m + p.margin_m
         self._angles = np.asarray(task.depth_angles_rad, dtype=float)
         self._corridor = Corridor(task)
-        self._drive = Drive(
-            speed_mps=self._v_max,
-            turn_rate_radps=self._w_max,
-            turn_gain=p.turn_gain,
-            turn_in_place_rad=p.turn_in_place_rad,
-            stop_gap_m=p.stop_gap_m,
-            slow_gap_m=p.slow_gap_m,
-        )
+        self._drive = Drive.of(p, self._v_max, self._w_max)
         self._backoff = Backoff(p.backoff_steps, p.backoff_speed_frac * self._v_max)
         self._front_gap_m = math.inf
         self.grid_: OccupancyGrid | None = None  # online map (and frontiers), made at the first observation

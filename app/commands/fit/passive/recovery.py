@@ -178,15 +178,7 @@ def _recovery_summary(truth, fits, model, names, recovery, confusion, choice_rul
             h.gamma_interval[0] - 1e-9 <= t["gamma"] <= h.gamma_interval[1] + 1e-9 for t, _, h in rows
         ]
 
-        def winner(label: str) -> str:
-            tied = label.split(" = ")
-            return tied[0] if len(tied) == 1 else "tie"
-
-        generating = [t["heuristic"] for t, _, _ in rows]
-        mat = confusion(generating, [winner(f.best_heuristic) for _, f, _ in rows], names, [*names, "tie"])
-        ev = confusion(
-            generating, [winner(f.best_heuristic_evidence) for _, f, _ in rows], names, [*names, "tie"]
-        )
+        mat, ev = _heuristic_confusions(rows, names, confusion)
         # true features used: the heuristic at the true γ on the agent's own answered test patterns
         t_feat, f_feat = [], []
         for t, f, h in rows:
@@ -273,6 +265,21 @@ def _recovery_summary(truth, fits, model, names, recovery, confusion, choice_rul
     return out
 
 
+def _winner(label: str) -> str:
+    """The best heuristic of a fit, or "tie" when several share the top ("A = B")."""
+    tied = label.split(" = ")
+    return tied[0] if len(tied) == 1 else "tie"
+
+
+def _heuristic_confusions(rows, names, confusion):
+    """Generating × recovered heuristic (a column for ties), by likelihood and by evidence."""
+    generating = [t["heuristic"] for t, _, _ in rows]
+    cols = [*names, "tie"]
+    mat = confusion(generating, [_winner(f.best_heuristic) for _, f, _ in rows], names, cols)
+    ev = confusion(generating, [_winner(f.best_heuristic_evidence) for _, f, _ in rows], names, cols)
+    return mat, ev
+
+
 RT_COLUMNS = ("rt_gamma_fit", "rt_lambda_fit_s", "rt_best_heuristic", "rt_best_heuristic_evidence")
 
 
@@ -287,15 +294,7 @@ def _rt_summary(truth, rt, names, recovery, confusion, simulated) -> dict:
         for p in h_ids
     ]
 
-    def winner(label: str) -> str:
-        tied = label.split(" = ")
-        return tied[0] if len(tied) == 1 else "tie"
-
-    generating = [t["heuristic"] for t, _, _ in rows]
-    mat = confusion(generating, [winner(f.best_heuristic) for _, f, _ in rows], names, [*names, "tie"])
-    ev = confusion(
-        generating, [winner(f.best_heuristic_evidence) for _, f, _ in rows], names, [*names, "tie"]
-    )
+    mat, ev = _heuristic_confusions(rows, names, confusion)
     rec = [
         recovery("lambda_s", [t["lambda_s"] for t, _, _ in rows], [h.lambda_s for _, _, h in rows]),
         recovery("gamma", [t["gamma"] for t, _, _ in rows], [h.gamma for _, _, h in rows]),
@@ -349,7 +348,7 @@ def _rt_summary(truth, rt, names, recovery, confusion, simulated) -> dict:
             # heuristics (each reads the cue of highest v_I): nothing can tell which one generated it
             "n_reading_one_feature_everywhere": len(rows) - len(distinct),
             "diagonal_fraction_reading_more": float(
-                np.mean([winner(f.best_heuristic) == t["heuristic"] for t, f, _ in distinct])
+                np.mean([_winner(f.best_heuristic) == t["heuristic"] for t, f, _ in distinct])
             )
             if distinct
             else None,
