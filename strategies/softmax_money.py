@@ -35,7 +35,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from sim.geometry import point_segment_distance, points_in_polygon, segments_blocked
+from sim.geometry import point_segment_distance, points_in_polygon, segments_blocked, wrap_angle
 from sim.interface import Action, Classify, Observation, Observe, TaskInfo
 from strategies.fit.money import CandidateModel, candidates, choice_probabilities, information_table
 from strategies.params import params_to_dict
@@ -144,7 +144,7 @@ class _Grid:
         """Block the cells whose centre lies within the inflation radius of these obstacle points. (It
         used to block every cell whose centre was within inflation + half a cell of the centre of the
         point's cell: up to inflation + 0.24 m from the point, which closed lab-3's 0.78 m passage to
-        its 0.3 m wide robot and pinned it there, issue 19.)"""
+        its 0.3 m wide robot and pinned it there.)"""
         if len(points) == 0:
             return
         self._mark_hits(points)
@@ -354,7 +354,7 @@ class SoftmaxMoney:
 
     def _steer_to(self, obs: Observation, point: np.ndarray, mode: str) -> Action:
         x, y, th = obs.pose
-        error = (math.atan2(point[1] - y, point[0] - x) - th + math.pi) % (2 * math.pi) - math.pi
+        error = wrap_angle(math.atan2(point[1] - y, point[0] - x) - th)
         w = max(-self._w_max, min(self._w_max, 2.5 * error))
         v = self._v_max * max(0.0, math.cos(error)) ** 4 if abs(error) < math.pi / 2 else 0.0
         return Action(v, w, mode=mode)
@@ -432,7 +432,7 @@ class SoftmaxMoney:
         Why a straight escape checked against what was hit, not the nearest reachable cell: the
         nearest cell from which a way is known can lie across the wall; the agent used to head for it,
         or straight for the target when none was near, and stayed pressed there (79-97 % of 200 s in
-        contact on webots-b and lab-3, issue 19). The grid cannot say which cells the body reaches from
+        contact on webots-b and lab-3). The grid cannot say which cells the body reaches from
         inside its inflation; the raster of hit points can."""
         gap = np.hypot(*(grid.centres - pos).T)
         ok = (gap <= ESCAPE_M) & ~grid.blocked
@@ -502,7 +502,7 @@ class SoftmaxMoney:
         (`_escape`), else for the nearest clear cell. The body itself is in free space, only its centre
         is nearer a wall than the inflation, so moving away from that wall is always possible. (It used
         to leave along the longest depth ray, which runs along the wall it touches, or into the corner
-        it is in: pinned there for 577 of 600 s, issue 19.)"""
+        it is in: pinned there for 577 of 600 s.)"""
         x, y, _ = obs.pose
         point = self._escape(grid, np.array([x, y]), None)
         if point is None:
