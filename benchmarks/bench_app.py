@@ -31,12 +31,9 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from app.web.settings import Settings  # noqa: E402
-from tests.app.viser_probe import decode_frame, open_probe  # noqa: E402
-from tests.app.web.server import LiveServer  # noqa: E402
+from app.web.settings import Settings
+from testkit.server import LiveServer
+from testkit.viser_probe import decode_frame, open_probe
 
 STRATEGIES = ["adaptive-switch", "random-walk", "area-coverage", "wall-follow", "forward-explore", "frontier"]
 RUN = {
@@ -118,7 +115,7 @@ def measure_window(run, probes, seconds: float) -> dict:
 def browser_start_times(server: LiveServer, trials: int) -> list[dict]:
     from playwright.sync_api import sync_playwright
 
-    from tests.e2e.conftest import CHROMIUM, CHROMIUM_ARGS
+    from testkit.chromium import CHROMIUM, CHROMIUM_ARGS
 
     out = []
     with sync_playwright() as p:

@@ -41,12 +41,9 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from benchmarks.bench_key_latency import browser_round, report_keys  # noqa: E402
-from benchmarks.participant_clients import ClientRecord, ClientSpec, run_clients  # noqa: E402
-from benchmarks.participants_common import ADMIN_TOKEN  # noqa: E402
+from testkit.key_latency import browser_round, report_keys
+from testkit.participant_clients import ClientRecord, ClientSpec, run_clients
+from testkit.server import BENCH_ADMIN_TOKEN
 
 STUDY = "bench"
 DROP_GAP_S = 0.2
@@ -101,11 +98,11 @@ def setup_participants(url: str, n: int, horizon_s: float) -> tuple[list[Any], l
     Returns (http clients, cookie headers, viser relay paths)."""
     import httpx
 
-    from tests.app.web.study_flow import cookie_header, participant_client, walk_to_active
+    from testkit.study_flow import cookie_header, participant_client, walk_to_active
 
     r = httpx.post(
         url + "/api/studies",
-        headers={"Authorization": f"Bearer {ADMIN_TOKEN}"},
+        headers={"Authorization": f"Bearer {BENCH_ADMIN_TOKEN}"},
         data={"study_id": STUDY},
         files={"file": ("bench.json", json.dumps(protocol(horizon_s)).encode())},
         timeout=60,
@@ -161,22 +158,22 @@ def drive_round(
     second half of the steady window (`Hunts.profile_frames`), summary in "profile"; the first half is
     measured unprofiled, as always."""
     from app.web.settings import Settings
-    from tests.app.web.server import LiveServer
+    from testkit.server import LiveServer
 
     with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
-        settings = Settings(data_dir=Path(tmp), admin_token=ADMIN_TOKEN, hunt_workers=workers)
+        settings = Settings(data_dir=Path(tmp), admin_token=BENCH_ADMIN_TOKEN, hunt_workers=workers)
         server = LiveServer(settings).start()
         stack.callback(server.stop)
         url, ws_url = server.url, server.ws_url
         nginx_pids: list[int] = []
         if nginx:
-            from tools.nginx import running_nginx
+            from testkit.nginx import running_nginx
 
             run_dir = Path(tmp) / "nginx"
             url = stack.enter_context(running_nginx({"a": server.port}, run_dir=run_dir))
             ws_url = "ws" + url[len("http") :]
             master = int((run_dir / "nginx.pid").read_text())
-            from tests.app.web.server import child_pids
+            from testkit.server import child_pids
 
             nginx_pids = [master, *child_pids(master)]
         hunts = server.app.state.hunts

@@ -24,7 +24,6 @@ import json
 import multiprocessing
 import resource
 import statistics
-import sys
 import tempfile
 import threading
 import time
@@ -38,11 +37,9 @@ import websockets.sync.client as wsc
 from app.commands.serve import WS_MAX_CLIENT_FRAME_BYTES
 from app.web import relay
 from app.web.settings import Settings
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the tests' headless clients
-from tests.app.viser_probe import open_probe
-from tests.app.web.server import LiveServer
-from tests.app.web.study_flow import cookie_header, participant_client, walk_to_active
+from testkit.server import LiveServer
+from testkit.study_flow import cookie_header, participant_client, walk_to_active
+from testkit.viser_probe import open_probe
 
 TOKEN = "bench-token-" + "x" * 20
 PROTOCOL = {

@@ -24,12 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from sim.episode import Episode  # noqa: E402
-from sim.scenario import load_scenario  # noqa: E402
-from strategies.planning import roadmap as rm  # noqa: E402
+from sim.episode import Episode
+from sim.scenario import load_scenario
+from strategies.planning import roadmap as rm
 
 SCENARIOS = ("human-study", "webots-a-15", "webots-b-15", "matlab-1", "lab-2")
 

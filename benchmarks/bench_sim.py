@@ -32,15 +32,13 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.episode import Episode
+from sim.generate import box, obstacles_from, place_targets, scenario_dict
+from sim.interface import Action
+from sim.log import dumps, step_row
+from sim.scenario import load_scenario, parse_scenario, scenario_json
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from sim.episode import Episode  # noqa: E402
-from sim.generate import box, obstacles_from, place_targets, scenario_dict  # noqa: E402
-from sim.interface import Action  # noqa: E402
-from sim.log import dumps, step_row  # noqa: E402
-from sim.scenario import load_scenario, parse_scenario, scenario_json  # noqa: E402
-
 IRSIM_VENV = ROOT / "benchmarks" / ".venv-irsim"
 IRSIM_VERSION = "2.12.0"
 

@@ -22,13 +22,10 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from sim.episode import Episode  # noqa: E402
-from sim.log import step_row  # noqa: E402
-from sim.scenario import load_scenario  # noqa: E402
-from strategies.registry import make_strategy, strategy_names  # noqa: E402
+from sim.episode import Episode
+from sim.log import step_row
+from sim.scenario import load_scenario
+from strategies.registry import make_strategy, strategy_names
 
 
 def one_run(scenario, condition: str, name: str, steps: int, seed: int) -> tuple[float, float, int]:

@@ -16,7 +16,7 @@ strategy, and `--ratio-to S` prints each strategy's median wall time as a multip
         --warmup --ratio-to prm-explore --out benchmarks/results/bench_stuck_walltime.json
 
 `pillars-s4..s6` (15 targets, 8 pillars on the default 2 × 3 rooms) are the worlds prm-explore's long
-runs were found on; the conformance worlds are `tests.strategies.stuck.PILLAR_WORLDS`.
+runs were found on; the conformance worlds are `testkit.stuck.PILLAR_WORLDS`.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from sim.log import MemoryLog
 from sim.runner import run_episode
 from sim.scenario import load_scenario
 from strategies.registry import make_strategy, strategy_names
-from tests.strategies.stuck import (
+from testkit.stuck import (
     CONTACT_SHARE_MAX,
     NO_PROGRESS_S,
     PILLAR_WORLDS,

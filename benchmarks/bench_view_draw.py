@@ -24,9 +24,6 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
 
 def _stats(samples_s: list[float]) -> dict[str, float]:
     a = np.asarray(samples_s) * 1e3
@@ -40,7 +37,7 @@ def measure(repeats: int) -> dict[str, Any]:
     from app.live.participants import Hunt
     from app.store import Store
     from app.study.runner import ActiveTrialSpec
-    from tests.app.viser_probe import open_probe
+    from testkit.viser_probe import open_probe
 
     with contextlib.redirect_stdout(io.StringIO()):
         server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)

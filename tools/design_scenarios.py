@@ -10,12 +10,9 @@ id does not name its room; the lab layouts name their targets by object.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sim.generate import box, obstacles_from, place_targets, rect, scenario_dict, wall
 from sim.reachability import reachability_report

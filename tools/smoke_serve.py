@@ -41,7 +41,6 @@ from contextlib import contextmanager
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 PORT = 8000  # both the README's command and the Dockerfile's CMD use the default port
 INSTALL_TIMEOUT_S = 900
@@ -213,7 +212,7 @@ def check_watch() -> str:
     """Start a watch run through the API and see its robots drawn in a viser frame through the relay."""
     import httpx
 
-    from tests.app.viser_probe import open_probe
+    from testkit.viser_probe import open_probe
 
     base = f"http://127.0.0.1:{PORT}"
     r = httpx.post(
@@ -257,8 +256,8 @@ def check_hunt() -> str:
     (by a hunt worker process: `serve` starts one per core); returns the participant's recruitment id."""
     import httpx
 
-    from tests.app.viser_probe import open_probe
-    from tests.app.web.study_flow import cookie_header, walk_to_active
+    from testkit.study_flow import cookie_header, walk_to_active
+    from testkit.viser_probe import open_probe
 
     base = f"http://127.0.0.1:{PORT}"
     with httpx.Client(base_url=base, timeout=60) as client:

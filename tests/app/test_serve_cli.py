@@ -12,7 +12,7 @@ import httpx
 import pytest
 
 from app.store import Store, database_url_for
-from tests.app.web.server import child_pids, free_port, listening_sockets
+from testkit.server import child_pids, free_port, listening_sockets
 
 
 def start_serve(data_dir, port, *, lines_expected=2, env=None):

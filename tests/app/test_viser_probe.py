@@ -13,7 +13,7 @@ import pytest
 import viser
 import viser._messages as viser_messages
 
-from tests.app.viser_probe import (
+from testkit.viser_probe import (
     CameraSpec,
     ProbeDecodeError,
     ProbeState,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import msgpack
 import zstandard
 
-from benchmarks.bench_key_latency import camera_changes, latencies_ms, report_keys
+from testkit.key_latency import camera_changes, latencies_ms, report_keys
 
 
 def _frame(messages: list[dict]) -> bytes:

@@ -6,7 +6,7 @@ import itertools
 
 import numpy as np
 
-from benchmarks.participant_clients import key_walk
+from testkit.participant_clients import key_walk
 
 
 def test_key_walk_is_seeded_within_the_key_range_and_changes_sometimes():

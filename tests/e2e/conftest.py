@@ -13,19 +13,9 @@ from pathlib import Path
 import pytest
 
 from app.web.settings import Settings
-from tests.app.web.server import LiveServer
+from testkit.chromium import CHROMIUM, CHROMIUM_ARGS
+from testkit.server import LiveServer
 from tests.e2e.constants import ADMIN_TOKEN
-
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--disable-quic",
-]
 
 
 @pytest.fixture(scope="session")

@@ -7,8 +7,8 @@ from __future__ import annotations
 import time
 
 from app.store import Store, database_url_for
-from tests.app.web.served import Served
-from tests.app.web.study_flow import participant_client, walk_to_active
+from testkit.served import Served
+from testkit.study_flow import participant_client, walk_to_active
 from tests.e2e.constants import ADMIN_TOKEN
 
 

@@ -9,7 +9,7 @@ import os
 import signal
 import time
 
-from tests.app.web.study_flow import participant_client, walk_to_active
+from testkit.study_flow import participant_client, walk_to_active
 
 
 def _until(what, timeout_s: float = 120):

@@ -23,8 +23,8 @@ from sim.log import MemoryLog, dumps, end_row, header_row, step_row
 from sim.runner import run_episode
 from sim.scenario import load_scenario, shipped_scenarios
 from strategies.registry import make_strategy, strategy_names
+from testkit.stuck import PILLAR_WORLDS, pillar_scenario, stuck_report
 from tests.strategies import isolated
-from tests.strategies.stuck import PILLAR_WORLDS, pillar_scenario, stuck_report
 
 STRATEGIES = [
     n for n in strategy_names() if n != "replay"

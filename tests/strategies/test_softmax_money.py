@@ -79,7 +79,7 @@ PINNED = [
 
 @pytest.mark.parametrize(("scenario", "condition", "seed"), PINNED, ids=[f"{s}-{c}" for s, c, _ in PINNED])
 def test_going_to_a_target_it_does_not_stay_pressed_against_a_wall(scenario, condition, seed):
-    from tests.strategies.stuck import stuck_report
+    from testkit.stuck import stuck_report
 
     log = MemoryLog()
     run_episode(

@@ -19,7 +19,7 @@ from app.live.first_person import (
     ViewContent,
     stand_mesh,
 )
-from tests.app.viser_probe import open_probe
+from testkit.viser_probe import open_probe
 
 
 @pytest.fixture

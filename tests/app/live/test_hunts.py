@@ -15,9 +15,9 @@ import websockets.sync.client as wsc
 from websockets.exceptions import ConnectionClosed
 
 from app.web.settings import Settings
-from tests.app.viser_probe import open_probe
-from tests.app.web.server import LiveServer
-from tests.app.web.study_flow import cookie_header, participant_client, walk_to_active
+from testkit.server import LiveServer
+from testkit.study_flow import cookie_header, participant_client, walk_to_active
+from testkit.viser_probe import open_probe
 
 TOKEN = "hunt-workers-experimenter-token-0123"
 PROTOCOL = {

@@ -7,8 +7,8 @@ from fastapi.testclient import TestClient
 
 from app.web.factory import create_app
 from app.web.settings import Settings
+from testkit.server import LiveServer
 from tests.app.store.helpers import fresh_postgres_database, postgres_admin_url
-from tests.app.web.server import LiveServer
 
 ADMIN_TOKEN = "test-experimenter-token-0123456789"
 

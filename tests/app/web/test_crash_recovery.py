@@ -13,8 +13,8 @@ import zipfile
 import httpx
 
 from app.store import Store, database_url_for
-from tests.app.web.served import Served
-from tests.app.web.study_flow import participant_client, walk_to_active
+from testkit.served import Served
+from testkit.study_flow import participant_client, walk_to_active
 
 TOKEN = "crash-test-experimenter-token-0123"
 BEARER = {"Authorization": f"Bearer {TOKEN}"}

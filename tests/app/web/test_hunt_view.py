@@ -13,8 +13,8 @@ import pytest
 import websockets.sync.client as wsc
 
 from app.live.first_person import FOG_NEAR_FRACTION, FOG_RGB, _linear_rgb
-from tests.app.viser_probe import open_probe
-from tests.app.web.study_flow import cookie_header, participant_client, send, walk_to_active
+from testkit.study_flow import cookie_header, participant_client, send, walk_to_active
+from testkit.viser_probe import open_probe
 
 
 def protocol(condition: str) -> dict:

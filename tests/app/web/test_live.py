@@ -8,8 +8,8 @@ import httpx
 import pytest
 import websockets.sync.client
 
-from tests.app.viser_probe import open_probe
-from tests.app.web.server import listening_sockets
+from testkit.server import listening_sockets
+from testkit.viser_probe import open_probe
 
 STRATEGIES = ["adaptive-switch", "frontier", "wall-follow"]
 

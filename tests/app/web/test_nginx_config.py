@@ -17,7 +17,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tools.nginx import NGINX, nginx_available, nginx_config, nginx_http_config, running_nginx
+from testkit.nginx import NGINX, nginx_available, nginx_config, nginx_http_config, running_nginx
 
 
 @pytest.fixture

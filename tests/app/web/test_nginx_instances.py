@@ -26,11 +26,11 @@ from sqlalchemy.pool import NullPool
 from websockets.exceptions import ConnectionClosed
 
 from app.store import Store
+from testkit.nginx import nginx_available, running_nginx
+from testkit.served import Served
+from testkit.study_flow import cookie_header, participant_client, walk_to_active
+from testkit.viser_probe import open_probe
 from tests.app.store.helpers import fresh_postgres_database, postgres_admin_url
-from tests.app.viser_probe import open_probe
-from tests.app.web.served import Served
-from tests.app.web.study_flow import cookie_header, participant_client, walk_to_active
-from tools.nginx import nginx_available, running_nginx
 
 TOKEN = "nginx-test-experimenter-token-0123"
 BEARER = {"Authorization": f"Bearer {TOKEN}"}

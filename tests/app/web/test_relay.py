@@ -14,8 +14,8 @@ import pytest
 import websockets.sync.client as wsc
 
 from app.web import relay
-from tests.app.viser_probe import camera_message, open_probe
-from tests.app.web.study_flow import cookie_header, participant_client, walk_to_active
+from testkit.study_flow import cookie_header, participant_client, walk_to_active
+from testkit.viser_probe import camera_message, open_probe
 
 PROTOCOL = {
     "format": "treasurehunt-protocol/1",

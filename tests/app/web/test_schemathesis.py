@@ -23,7 +23,7 @@ from schemathesis.checks import (  # noqa: E402
 
 from app.web.factory import create_app  # noqa: E402
 from app.web.settings import Settings  # noqa: E402
-from tests.app.web.server import LiveServer  # noqa: E402
+from testkit.server import LiveServer  # noqa: E402
 
 TOKEN = "schemathesis-experimenter-token-0123"
 CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance]

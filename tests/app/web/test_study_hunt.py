@@ -16,8 +16,8 @@ import websockets.sync.client as wsc
 
 from sim.episode import Episode
 from strategies.base import ReplayStrategy
-from tests.app.viser_probe import open_probe
-from tests.app.web.study_flow import Recorder, cookie_header, participant_client, send, walk_to_active
+from testkit.study_flow import Recorder, cookie_header, participant_client, send, walk_to_active
+from testkit.viser_probe import open_probe
 
 PROTOCOL = {
     "format": "treasurehunt-protocol/1",

@@ -21,7 +21,7 @@ from app.study.steps.active import start_region
 from sim.episode import Episode
 from sim.scenario import load_scenario
 from strategies.stimuli import CueValidityTable, draw_trial
-from tests.app.web.study_flow import pass_device_check
+from testkit.study_flow import pass_device_check
 
 
 class Clock:

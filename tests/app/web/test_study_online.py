@@ -18,7 +18,7 @@ from app.study.protocol import ProtocolError, load_protocol, parse_protocol
 from app.study.steps.active import duration_text, human_label
 from app.web.factory import create_app
 from app.web.study import cookie_name
-from tests.app.web.study_flow import walk_to_active
+from testkit.study_flow import walk_to_active
 
 GPU = {"renderer": "ANGLE (NVIDIA GeForce RTX 3060 Direct3D11)", "width_px": 1280, "height_px": 800}
 PROLIFIC = {"PROLIFIC_PID": "5f3a9c2b1d7e4a0012345678", "STUDY_ID": "study-abc", "SESSION_ID": "sess-9z8y7x"}

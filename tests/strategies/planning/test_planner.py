@@ -168,7 +168,7 @@ def test_the_explorer_does_not_stand_or_spin_with_a_target_left(condition):
     left, for the rest of the run with a target unclassified (here: 259 s of 300 from t = 41 s in the
     clear, 166 s under fog). A frontier goal it makes no progress toward is banned; with no frontier
     left it classifies what it has detected (t1, unreachable) or wanders."""
-    from tests.strategies.stuck import NO_PROGRESS_S, stuck_report
+    from testkit.stuck import NO_PROGRESS_S, stuck_report
 
     log = MemoryLog()
     run_episode(
@@ -215,7 +215,7 @@ def test_the_explorers_incremental_free_space_plans_as_a_fresh_one_does(monkeypa
     """prm-explore re-plans on `GridFreeSpace`, which carries the last union over (for its wall time).
     With every build made afresh instead, the episode must be the same, row for row."""
     from strategies.planning import roadmap as rm
-    from tests.strategies.stuck import PILLAR_WORLDS, pillar_scenario
+    from testkit.stuck import PILLAR_WORLDS, pillar_scenario
 
     scenario = pillar_scenario(PILLAR_WORLDS[0])
     builds = []

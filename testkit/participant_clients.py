@@ -9,23 +9,18 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import json
-import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from benchmarks.participants_common import CAMERA_TYPES, decode_frame  # noqa: E402
-from tests.app.viser_probe import (  # noqa: E402
+from testkit.viser_probe import (
+    CAMERA_TYPES,
     DEFAULT_CAMERA,
     VISER_SUBPROTOCOL,
     camera_message,
+    decode_frame,
     encode_client_message,
 )
 

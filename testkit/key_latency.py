@@ -31,10 +31,8 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from benchmarks.participants_common import ADMIN_TOKEN, CAMERA_TYPES, decode_frame  # noqa: E402
+from testkit.server import BENCH_ADMIN_TOKEN
+from testkit.viser_probe import CAMERA_TYPES, decode_frame
 
 KEYDOWN_STAMP_JS = """() => {
   window.__kd = [];
@@ -101,7 +99,7 @@ def latencies_ms(keydown_ms: list[float], moves_s: list[float]) -> list[float]:
 def browser_latency(server: Any, presses: int, hide_view: bool, first_pid: int) -> dict[str, Any]:
     from playwright.sync_api import sync_playwright
 
-    from tests.e2e.conftest import CHROMIUM, CHROMIUM_ARGS
+    from testkit.chromium import CHROMIUM, CHROMIUM_ARGS
 
     lat: list[float] = []
     delivery_ms: list[float] = []
@@ -191,10 +189,10 @@ def browser_latency(server: Any, presses: int, hide_view: bool, first_pid: int) 
 
 def browser_round(presses: int) -> list[dict[str, Any]]:
     from app.web.settings import Settings
-    from tests.app.web.server import LiveServer
+    from testkit.server import LiveServer
 
     with tempfile.TemporaryDirectory() as tmp:
-        server = LiveServer(Settings(data_dir=Path(tmp), admin_token=ADMIN_TOKEN)).start()
+        server = LiveServer(Settings(data_dir=Path(tmp), admin_token=BENCH_ADMIN_TOKEN)).start()
         try:
             time.sleep(3)
             return [browser_latency(server, presses, hide, 10 * k) for k, hide in enumerate((False, True))]

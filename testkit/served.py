@@ -11,7 +11,7 @@ from pathlib import Path
 
 import httpx
 
-from tests.app.web.server import free_port
+from testkit.server import free_port
 
 
 class Served:

@@ -342,6 +342,8 @@ class CameraSpec:
 
 
 DEFAULT_CAMERA = CameraSpec()
+# The server -> client camera commands that move a client's live view (a participant's key press).
+CAMERA_TYPES = ("SetCameraPositionMessage", "SetCameraLookAtMessage")
 
 
 def _look_at_wxyz(position: np.ndarray, look_at: np.ndarray, up: np.ndarray) -> tuple[float, ...]:

@@ -13,6 +13,9 @@ import uvicorn
 from app.web.factory import create_app
 from app.web.settings import Settings
 
+# The experimenter token of the benchmarks' servers (the tests' browser servers have their own).
+BENCH_ADMIN_TOKEN = "bench-token-" + "x" * 20
+
 
 def free_port() -> int:
     with socket.socket() as s:
