@@ -9,7 +9,7 @@ server of app/live/participants.py behind the relay, an SQLite store taking ever
 - drive: for each N in --participants (one fresh server each, side by side in one run), a study uploaded
   through the admin API (`protocol()`: consent, one passive test trial, one fogged active trial of
   --seconds); N participants enter and answer over HTTP, start the hunt, then a separate client process
-  (`participant_clients.py`: one asyncio loop, 2N sockets, so that its decoding does not compete with
+  (`testkit/participant_clients.py`: one asyncio loop, 2N sockets, so that its decoding does not compete with
   the server for the GIL) opens for each the viser relay (a ViewerCameraMessage first, as the browser
   does) and the app socket, sends `keys` at 20 Hz (a seeded random walk) and reads the HUD until the
   hunt ends.

@@ -1,5 +1,5 @@
 """Stuck robots: every strategy on the generated pillar worlds and the shipped ones, full
-length, with the stuck detector of the conformance test (`tests/strategies/stuck.py`).
+length, with the stuck detector of the conformance test (`testkit/stuck.py`).
 
 Per episode: time in contact [s], collisions, the longest stretch without progress [s], targets found
 and classified, and wall time [s]. Prints one row per episode and a median per strategy.

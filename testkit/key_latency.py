@@ -1,9 +1,6 @@
 """Key-to-frame latency in Chromium: a participant's key press to the viser frame that moves the camera.
-
-    python benchmarks/bench_key_latency.py [--presses 40] [--json FILE]
-
-`python benchmarks/bench_participants.py` runs it too, after its drive rounds (`--presses`, 0 skips it),
-and reports it beside them.
+The measurement of `benchmarks/bench_key_latency.py`, which `benchmarks/bench_participants.py` runs too,
+after its drive rounds (`--presses`, 0 skips it), and reports beside them.
 
 Chromium (Playwright) on the shipped `demo` study, walked to the hunt through the page's own API
 calls, Space to start; ArrowLeft held 300 ms, then 700 ms released, --presses times; the time from the
@@ -11,19 +8,15 @@ page's key-down stamp (`performance.timeOrigin + event.timeStamp`) to the arriva
 first viser frame whose camera position or look-at differs from the previous one. Twice: with the 3D
 view shown (software WebGL shares the page's main thread) and hidden (`display: none`), each split
 into key-down to the page's handler (a capture listener's `performance.now()`) and handler to frame.
-The demo hunt
-lasts 30 s, so each mode takes as many participants as it needs. The arrival time includes
+The demo hunt lasts 30 s, so each mode takes as many participants as it needs. The arrival time includes
 Playwright's event delivery to Python; it is estimated from console messages (page clock at
 `console.log` to Python's clock at the event) and reported beside the latency, not subtracted.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -221,29 +214,3 @@ def report_keys(keys: list[dict[str, Any]]) -> list[str]:
                 f"load {k['loadavg_1min']:.1f}"
             )
     return lines
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--presses", type=int, default=40, help="key presses per view mode")
-    ap.add_argument("--json", type=Path, help="write the results here")
-    args = ap.parse_args(argv)
-    if args.presses < 1:
-        raise SystemExit(f"--presses must be positive, got {args.presses}")
-    command = "python benchmarks/bench_key_latency.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    result = {
-        "command": command.strip(),
-        "loadavg_start": os.getloadavg(),
-        "keys": browser_round(args.presses),
-    }
-    result["loadavg_end"] = os.getloadavg()
-    print(
-        "\n".join([f"command: {result['command']}", f"cores: {os.cpu_count()}", *report_keys(result["keys"])])
-    )
-    if args.json:
-        args.json.write_text(json.dumps(result, indent=1, default=str) + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -196,8 +196,7 @@ class PillarWorld:
             pillars = obstacles_from([box(x, y, PILLAR_M, PILLAR_M) for x, y in spots], "pillar")
             data = scenario_dict(
                 self.id,
-                f"{base['description']} Plus {self.pillars} pillars of {PILLAR_M:g} m "
-                "(tests/strategies/stuck.py).",
+                f"{base['description']} Plus {self.pillars} pillars of {PILLAR_M:g} m (testkit/stuck.py).",
                 ws["width_m"],
                 ws["height_m"],
                 [*ws["obstacles"], *pillars],

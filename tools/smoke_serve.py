@@ -18,7 +18,7 @@ and checks what a newcomer does next:
 | stop | SIGINT to the process group (Ctrl-C in a terminal) ends it with exit status 0, no traceback, |
 |  | and the watch run and the hunt are committed with end rows `stopped` |
 
-Run it with the test venv's python (it uses httpx, msgpack and zstandard through tests/app/viser_probe.py).
+Run it with the test venv's python (it uses httpx, msgpack and zstandard through testkit/viser_probe.py).
 Each phase's duration is printed, so CI's log says what each part costs. Exit status 0 when every check
 passes, 1 otherwise (the server's output is printed then).
 """

@@ -1,4 +1,4 @@
-"""The headless viser client (tests/app/viser_probe.py) against a real in-process viser.ViserServer."""
+"""The headless viser client (testkit/viser_probe.py) against a real in-process viser.ViserServer."""
 
 from __future__ import annotations
 

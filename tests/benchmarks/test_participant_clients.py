@@ -1,4 +1,5 @@
-"""The headless participants of bench_participants.py (participant_clients.py): their seeded key walk."""
+"""The headless participants of bench_participants.py (testkit/participant_clients.py): their seeded key
+walk."""
 
 from __future__ import annotations
 

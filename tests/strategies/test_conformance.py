@@ -4,8 +4,8 @@ repeats itself under a seed, and does not get stuck.
 Each strategy runs in a spawned process that holds no world (see `isolated.py`); the episodes run here
 and only pickled TaskInfo and Observations cross over — all scenarios × conditions of one strategy in
 lockstep, one message per step. Each episode is then run again in-process, and the two logs must be
-identical, row for row. The stuck detector (`stuck.py`: share of steps in contact, no progress for 60 s)
-reads those logs; `test_no_strategy_gets_stuck_on_generated_worlds` runs it on generated worlds with
+identical, row for row. The stuck detector (`testkit/stuck.py`: share of steps in contact, no progress for
+60 s) reads those logs; `test_no_strategy_gets_stuck_on_generated_worlds` runs it on generated worlds with
 pillars as well, 150 s each (the full 600 s sweep is `benchmarks/bench_stuck.py`).
 """
 
@@ -143,8 +143,8 @@ def test_conformance(process):
 
 @pytest.mark.parametrize("name", [n for n in STRATEGIES if n not in NOT_AGENTS and n != "lagged"])
 def test_no_strategy_gets_stuck_on_generated_worlds(name):
-    """Rooms, corridors and pillars from `sim.generate` (seeds fixed in stuck.py before any run). `lagged`
-    is its base strategy (forward-explore by default) acting on old observations: covered by that."""
+    """Rooms, corridors and pillars from `sim.generate` (seeds fixed in testkit/stuck.py before any run).
+    `lagged` is its base strategy (forward-explore by default) acting on old observations: covered by that."""
     stuck = []
     for world, condition in GENERATED:
         log = MemoryLog()
