@@ -33,7 +33,8 @@ import numpy as np
 
 from app.web.settings import Settings
 from testkit.server import LiveServer
-from testkit.viser_probe import decode_frame, open_probe
+from testkit.viser_probe.client import open_probe
+from testkit.viser_probe.wire import decode_frame
 
 STRATEGIES = ["adaptive-switch", "random-walk", "area-coverage", "wall-follow", "forward-explore", "frontier"]
 RUN = {

@@ -39,7 +39,7 @@ from app.web import relay
 from app.web.settings import Settings
 from testkit.server import LiveServer
 from testkit.study_flow import cookie_header, participant_client, walk_to_active
-from testkit.viser_probe import open_probe
+from testkit.viser_probe.client import open_probe
 
 TOKEN = "bench-token-" + "x" * 20
 PROTOCOL = {

@@ -37,7 +37,7 @@ def measure(repeats: int) -> dict[str, Any]:
     from app.live.participants import Hunt
     from app.store import Store
     from app.study.runner import ActiveTrialSpec
-    from testkit.viser_probe import open_probe
+    from testkit.viser_probe.client import open_probe
 
     with contextlib.redirect_stdout(io.StringIO()):
         server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)

@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 
 from testkit.server import BENCH_ADMIN_TOKEN
-from testkit.viser_probe import CAMERA_TYPES, decode_frame
+from testkit.viser_probe.camera import CAMERA_TYPES
+from testkit.viser_probe.wire import decode_frame
 
 KEYDOWN_STAMP_JS = """() => {
   window.__kd = [];

@@ -15,14 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from testkit.viser_probe import (
-    CAMERA_TYPES,
-    DEFAULT_CAMERA,
-    VISER_SUBPROTOCOL,
-    camera_message,
-    decode_frame,
-    encode_client_message,
-)
+from testkit.viser_probe.camera import CAMERA_TYPES, DEFAULT_CAMERA, camera_message
+from testkit.viser_probe.wire import VISER_SUBPROTOCOL, decode_frame, encode_client_message
 
 KEYS_HZ = 20.0
 

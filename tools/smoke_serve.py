@@ -18,7 +18,7 @@ and checks what a newcomer does next:
 | stop | SIGINT to the process group (Ctrl-C in a terminal) ends it with exit status 0, no traceback, |
 |  | and the watch run and the hunt are committed with end rows `stopped` |
 
-Run it with the test venv's python (it uses httpx, msgpack and zstandard through testkit/viser_probe.py).
+Run it with the test venv's python (it uses httpx, msgpack and zstandard through testkit/viser_probe/).
 Each phase's duration is printed, so CI's log says what each part costs. Exit status 0 when every check
 passes, 1 otherwise (the server's output is printed then).
 """
@@ -212,7 +212,7 @@ def check_watch() -> str:
     """Start a watch run through the API and see its robots drawn in a viser frame through the relay."""
     import httpx
 
-    from testkit.viser_probe import open_probe
+    from testkit.viser_probe.client import open_probe
 
     base = f"http://127.0.0.1:{PORT}"
     r = httpx.post(
@@ -257,7 +257,7 @@ def check_hunt() -> str:
     import httpx
 
     from testkit.study_flow import cookie_header, walk_to_active
-    from testkit.viser_probe import open_probe
+    from testkit.viser_probe.client import open_probe
 
     base = f"http://127.0.0.1:{PORT}"
     with httpx.Client(base_url=base, timeout=60) as client:

@@ -1,4 +1,4 @@
-"""The headless viser client (testkit/viser_probe.py) against a real in-process viser.ViserServer."""
+"""The headless viser client (testkit/viser_probe/) against a real in-process viser.ViserServer."""
 
 from __future__ import annotations
 
@@ -13,15 +13,10 @@ import pytest
 import viser
 import viser._messages as viser_messages
 
-from testkit.viser_probe import (
-    CameraSpec,
-    ProbeDecodeError,
-    ProbeState,
-    ViserProbe,
-    decode_frame,
-    open_probe,
-    probe_scene,
-)
+from testkit.viser_probe.camera import CameraSpec
+from testkit.viser_probe.client import ViserProbe, open_probe, probe_scene
+from testkit.viser_probe.scene import ProbeState
+from testkit.viser_probe.wire import ProbeDecodeError, decode_frame
 
 
 @pytest.fixture

@@ -10,7 +10,7 @@ from testkit.key_latency import camera_changes, latencies_ms, report_keys
 
 
 def _frame(messages: list[dict]) -> bytes:
-    """A server -> client viser frame (testkit/viser_probe.py: the wire layout), no binary buffers."""
+    """A server -> client viser frame (testkit/viser_probe/wire.py: the layout), no binary buffers."""
     inner = msgpack.packb({"messages": messages, "timestampSec": 0.0, "binaryBufferLengths": []})
     packed = zstandard.ZstdCompressor(level=1).compress(inner)
     return len(inner).to_bytes(8, "little") + len(packed).to_bytes(8, "little") + packed

@@ -19,7 +19,7 @@ from app.live.first_person import (
     ViewContent,
     stand_mesh,
 )
-from testkit.viser_probe import open_probe
+from testkit.viser_probe.client import open_probe
 
 
 @pytest.fixture

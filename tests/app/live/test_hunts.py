@@ -17,7 +17,7 @@ from websockets.exceptions import ConnectionClosed
 from app.web.settings import Settings
 from testkit.server import LiveServer
 from testkit.study_flow import cookie_header, participant_client, walk_to_active
-from testkit.viser_probe import open_probe
+from testkit.viser_probe.client import open_probe
 
 TOKEN = "hunt-workers-experimenter-token-0123"
 PROTOCOL = {

@@ -19,7 +19,7 @@ from viser import _assignable_props_api
 
 from app.live import viser_internals
 from app.live.viser_internals import ViserInternalsError, cache_prop_hints, check, problems
-from testkit.viser_probe import open_probe
+from testkit.viser_probe.client import open_probe
 
 
 @pytest.fixture

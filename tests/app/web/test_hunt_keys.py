@@ -14,7 +14,7 @@ import websockets.sync.client as wsc
 
 from app.live.participants import KEY_HOLD_S, KEY_REFRESH_MS
 from testkit.study_flow import cookie_header, participant_client, send, walk_to_active
-from testkit.viser_probe import open_probe
+from testkit.viser_probe.client import open_probe
 
 HORIZON_S = 4
 PROTOCOL = {

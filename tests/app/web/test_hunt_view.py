@@ -14,7 +14,7 @@ import websockets.sync.client as wsc
 
 from app.live.first_person import FOG_NEAR_FRACTION, FOG_RGB, _linear_rgb
 from testkit.study_flow import cookie_header, participant_client, send, walk_to_active
-from testkit.viser_probe import open_probe
+from testkit.viser_probe.client import open_probe
 
 
 def protocol(condition: str) -> dict:

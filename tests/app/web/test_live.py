@@ -9,7 +9,7 @@ import pytest
 import websockets.sync.client
 
 from testkit.server import listening_sockets
-from testkit.viser_probe import open_probe
+from testkit.viser_probe.client import open_probe
 
 STRATEGIES = ["adaptive-switch", "frontier", "wall-follow"]
 

@@ -29,7 +29,7 @@ from app.store import Store
 from testkit.nginx import nginx_available, running_nginx
 from testkit.served import Served
 from testkit.study_flow import cookie_header, participant_client, walk_to_active
-from testkit.viser_probe import open_probe
+from testkit.viser_probe.client import open_probe
 from tests.app.store.helpers import fresh_postgres_database, postgres_admin_url
 
 TOKEN = "nginx-test-experimenter-token-0123"

@@ -15,7 +15,8 @@ import websockets.sync.client as wsc
 
 from app.web import relay
 from testkit.study_flow import cookie_header, participant_client, walk_to_active
-from testkit.viser_probe import camera_message, open_probe
+from testkit.viser_probe.camera import camera_message
+from testkit.viser_probe.client import open_probe
 
 PROTOCOL = {
     "format": "treasurehunt-protocol/1",

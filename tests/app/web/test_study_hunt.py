@@ -17,7 +17,7 @@ import websockets.sync.client as wsc
 from sim.episode import Episode
 from strategies.base import ReplayStrategy
 from testkit.study_flow import Recorder, cookie_header, participant_client, send, walk_to_active
-from testkit.viser_probe import open_probe
+from testkit.viser_probe.client import open_probe
 
 PROTOCOL = {
     "format": "treasurehunt-protocol/1",
