@@ -18,7 +18,7 @@ client scene (`client.scene`, which viser sends to that client alone).
 |          | what is in view with line of sight, within S_P's radius (the fog radius under fog); re-sent |
 |          | when it changes |
 | `/t/<label>` | each target in S_P with line of sight now: a stand and the object as active training |
-|              | draws it (`static/js/study.js`), showing only the features revealed so far — shape |
+|              | draws it (`static/js/steps/active_training.js`), showing only the features revealed so far — shape |
 |              | unrevealed: a cylinder, colour unrevealed: grey, stripes once revealed striped; the |
 |              | label counts the features read (`K7 ●○○`); a yellow ring when it is in S_I; removed |
 |              | when it leaves the view |

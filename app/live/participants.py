@@ -64,7 +64,7 @@ log = logging.getLogger("treasurehunt.participants")
 
 BIND_HEADER = "X-Treasurehunt-Bind"
 FRAME_HZ = 30.0  # camera re-asserted 30 times a second; a key change is drawn at once (nudge)
-KEY_REFRESH_MS = 100  # the page repeats the held keys this often (static/js/study.js)
+KEY_REFRESH_MS = 100  # the page repeats the held keys this often (static/js/steps/active.js)
 KEY_HOLD_S = 0.5  # keys not repeated for this long are released (five refreshes missed)
 REFUSALS = {  # short messages for the HUD: the episode's reasons name target ids, which must stay hidden
     "not_in_active_view": "Get closer: the object must be right in front of you.",
