@@ -165,7 +165,7 @@ def main() -> None:
             print(f"  {r['grid']:<7} {r['states']:>6}   {mb:>13.2f}   {r['irl_s']:>7.2f}   {finite}")
     else:
         print(tabular["note"])
-    # The state count of the discretised workspace MDP the issue names, for the human-study task.
+    # Why not a grid MaxEnt IRL: the state count of a discretised workspace MDP for the human-study task.
     cells, headings, budget, revealed = 50 * 50, 8, 31, 4**30
     print(
         f"grid MDP of human-study at 0.2 m: {cells} cells x {headings} headings x {budget} budget values x "

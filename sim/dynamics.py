@@ -7,7 +7,8 @@ vs 0.25 m for the human avatar); the constructor refuses bodies that break that 
 
 The command is applied in the body's `velocity_func`, which Chipmunk calls *after* collision detection
 and before the contact solver: velocity set from outside before `space.step` is integrated into the
-position before any contact is found, and the disc then sinks ~0.1 m into walls (pymunk issue #186).
+position before any contact is found, and the disc then sinks ~0.1 m into walls
+(https://github.com/viblo/pymunk/issues/186).
 The price is Chipmunk's order of work: positions are integrated at the start of a step with the
 velocity solved in the previous one, so motion lags the command by one substep (dt / substeps).
 Resting penetration is the collision slop, 2 mm.

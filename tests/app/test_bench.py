@@ -167,7 +167,7 @@ def _row(index, **metrics):
 
 
 def test_eta_of_an_episode_below_the_minimum_path_is_flagged_and_left_out_of_the_eta_statistics():
-    # the planner: one target in 1.4 m (η_v 0.71) beside two episodes that searched 40 m
+    # a planner that found one target in 1.4 m (η_v 0.71) and stopped, beside two episodes that searched 40 m
     results = [
         _row(0, D_m=1.4, N_v=1, eta_v=1 / 1.4, short_path=True),
         _row(1, D_m=40.0, N_v=6, eta_v=0.15, short_path=False),

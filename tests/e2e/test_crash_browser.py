@@ -1,4 +1,4 @@
-"""An open hunt page recovers by itself when a killed server is back (issue 20, item 2): a real `kill -9` of
+"""An open hunt page recovers by itself when a killed server is back: a real `kill -9` of
 `treasurehunt serve`, the same Chromium page (no reload) offering the interrupted hunt again, and the hunt
 starting again. Before, the page showed "Time is up / Saving…" for ever (POST /active/start was a 500)."""
 

@@ -1,7 +1,7 @@
 """A participant's hunt worker dies mid-hunt (a real SIGKILL of the worker process): the open page says the
 hunt was interrupted, then offers it again (the demo's on_interrupt: repeat) with the reason, and the
 repeated hunt runs on a worker started in its place; the cut episode ends `stopped` after its committed
-steps (issue 18, item 2)."""
+steps."""
 
 from __future__ import annotations
 

@@ -16,7 +16,7 @@ from tests.sim.conftest import scenario_data
 SHIPPED = list(shipped_scenarios())
 
 
-def test_the_issue_names_ship():
+def test_the_paper_workspaces_ship():
     names = set(SHIPPED)
     for n in (
         "human-study",

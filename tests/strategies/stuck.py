@@ -24,10 +24,10 @@ Thresholds, and why (the figures are in docs/results.md, "Robots: no stuck robot
   stuck (a random explorer does that), and the lab boxes are 3 m long, hence body radii, not metres.
   60 s is longer than any pause of a strategy that works: a random walk started in a corner under fog
   (AdaptiveSwitch's π3 on matlab-3) redraws its heading into the walls for up to ~36 s, and AdaptiveSwitch
-  took 45 s to leave lab-3's 1 m pocket; it is a tenth of the paper's 600 s, and every stuck robot of
-  the issue stayed so for 150 s or more (spinning 153 s, pinned 577 s, orbiting to the end), so a robot
-  stuck in the first 140 s is caught inside the conformance test's 200 s; later ones by the benchmark
-  (`benchmarks/bench_stuck.py`, full length).
+  took 45 s to leave lab-3's 1 m pocket; it is a tenth of the paper's 600 s, and every stuck robot
+  found (wall-follow, prm-explore, softmax-money) stayed so for 150 s or more (spinning 153 s, pinned
+  577 s, orbiting to the end), so a robot stuck in the first 140 s is caught inside the conformance
+  test's 200 s; later ones by the benchmark (`benchmarks/bench_stuck.py`, full length).
 - Targets left means some target unclassified. The paper's planners (`prm`, `cells`) turn in place by
   design when they have nothing to plan, having detected nothing or skipped what they detected
   (strategies/planning/planner.py, docs/results.md "Money", fog table): the no-progress check is not

@@ -1,6 +1,6 @@
-"""A passive step's trials are not regenerated on every request (issue 20, item 7: a 20 blocks × 2,000
-trials step regenerated its 40,000 trials for each next and answer, 0.8 s each). Each trial is drawn on its
-own from its 128-bit key (issue 16), so a request draws the current trial only, whatever the step's size."""
+"""A passive step's trials are not regenerated on every request (a 20 blocks × 2,000
+trials step once regenerated its 40,000 trials for each next and answer, 0.8 s each). Each trial is drawn
+on its own from its 128-bit key, so a request draws the current trial only, whatever the step's size."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Bad input answers a 4xx naming what was wrong, never a 500 (issue 20, item 3), on SQLite and PostgreSQL.
+"""Bad input answers a 4xx naming what was wrong, never a 500, on SQLite and PostgreSQL.
 
 Each case was a 500 before (IsADirectoryError, RecursionError, PostgreSQL's refusal of NUL, an integer
 overflow, ...): the server wrote two tracebacks and reset the connection.
@@ -220,7 +220,7 @@ def test_bad_input_is_a_4xx_naming_what_was_wrong(
         assert [s["kind"] for s in any_db_client.get("/api/sessions", headers=admin_headers).json()] == []
 
 
-# -- protocol= names a shipped protocol, never a server file (issue 20, item 5) ---------------------------
+# -- protocol= names a shipped protocol, never a server file -------------------------------------------
 
 
 def test_the_protocol_field_reads_no_server_file_and_says_nothing_of_one(

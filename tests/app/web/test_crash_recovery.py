@@ -1,5 +1,5 @@
 """After a crash (a real `kill -9` of `treasurehunt serve`) the app closes what the crash left open when it
-starts again (issue 20, item 2): the participant can start their hunt again (it was a 500, `session …
+starts again: the participant can start their hunt again (it was a 500, `session …
 already has an episode 0`), the episode the crash cut ends `crashed`, the watch session is finished, and
 the study export lists the crashed episode."""
 

@@ -1,4 +1,4 @@
-"""Cross-site writes (issue 20, item 4): a state-changing request authenticated by a cookie must come from
+"""Cross-site writes: a state-changing request authenticated by a cookie must come from
 this app's origin. SameSite=Strict does not stop another port of the host or a sibling subdomain."""
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""Importing the same file twice is refused by its bytes (issue 20, item 7), unless asked for again."""
+"""Importing the same file twice is refused by its bytes (a second import would be a second
+session of the same data), unless asked for again."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The nginx configuration of tools/nginx.py (issue 18, item 3), run by Debian's nginx in front of tiny HTTP
+"""The nginx configuration of tools/nginx.py, run by Debian's nginx in front of tiny HTTP
 servers that answer with their name: a request without the th_instance cookie goes to any instance, a pinned
 one to its instance, to another when that one is down; a watch run's path goes by its run id, before the
 cookie; a request to an instance that dies mid-request is sent again only when it is a GET (a POST gets

@@ -1,4 +1,4 @@
-"""Several app instances behind nginx (issue 18, item 3), for real: Debian's nginx (tools/nginx.py) in front
+"""Several app instances behind nginx, for real: Debian's nginx (tools/nginx.py) in front
 of two `treasurehunt serve` processes sharing one PostgreSQL database. Participants come through nginx and
 land on both instances (the th_instance cookie pins them); each starts their hunt and opens its sockets
 through nginx. Instance A is killed (-9): its participants' sockets close, their next `/resume` goes to B

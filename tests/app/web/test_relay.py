@@ -1,6 +1,7 @@
-"""The viser relay under hostile client frames, through the real server: the frame bomb (issue 20.1), the
-allow-list and size cap between two participants of two studies (issue 16.3), and garbage closing the
-sender with one log line (no traceback per frame)."""
+"""The viser relay under hostile client frames, through the real server: the frame bomb (15 MiB of msgpack
+that decodes to ~1 GB and holds the event loop for seconds), the allow-list and size cap between two
+participants of two studies (viser re-broadcasts some client messages and replays them to later clients),
+and garbage closing the sender with one log line (no traceback per frame)."""
 
 from __future__ import annotations
 

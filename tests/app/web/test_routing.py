@@ -1,4 +1,4 @@
-"""Sticky routing by cookie (issue 18, item 3): each app instance pins the client to itself with
+"""Sticky routing by cookie: each app instance pins the client to itself with
 `th_instance=<worker_id>` unless the request already carries exactly that value, so a participant pinned to
 a dead instance is pinned again by the one nginx sends them to. One instance (no worker id): no cookie."""
 

@@ -1,5 +1,5 @@
-"""Who controls a watch run (issues 16.6, 20.6): whoever started it (the control token its start returned) or
-the experimenter; anyone else with the run id only watches. Anonymous starts are limited per client, never
+"""Who controls a watch run: whoever started it (the control token its start returned) or the
+experimenter; anyone else with the run id only watches. Anonymous starts are limited per client, never
 refuse the experimenter, and are stored apart from the lab's sessions. A paused run pushes nothing new."""
 
 from __future__ import annotations

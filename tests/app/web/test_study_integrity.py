@@ -1,4 +1,4 @@
-"""Study data a reviewer can trust (issue 16), through the app: hidden draws from 128 secret bits that never
+"""Study data a reviewer can trust, through the app: hidden draws from 128 secret bits that never
 reach the page, the server's clock on passive answers, paced active training, a recruitment id entering
 twice, exclusion and withdrawal in the export."""
 
