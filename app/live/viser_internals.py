@@ -21,6 +21,10 @@ What the app needs, the internal it uses, and the function here that uses it:
 - scene nodes created without a `typing.get_type_hints` each (~0.9 ms, half of what creating a node
   costs): `AssignablePropsBase._prop_hints` (a `cached_property` per handle over `self._impl.props`).
   `cache_prop_hints`.
+- how many messages a viser server keeps to replay to every client that connects later (what one
+  participant's socket must never add to): `WebsockServer.get_message_buffer()` (its broadcast buffer, a
+  `viser.infra._async_message_buffer.AsyncMessageBuffer`) and the buffer's `message_from_id`.
+  `replayed_message_count`.
 - `treasurehunt serve` exiting 0 after a graceful SIGINT/SIGTERM (uvicorn re-raises the signal after its
   shutdown): `uvicorn.Server.capture_signals` and `Server._captured_signals`. `ExitZeroServer`.
 """
@@ -29,6 +33,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import functools
 import types
 import typing
@@ -38,6 +43,7 @@ import uvicorn
 import viser
 import viser.infra
 from viser import _assignable_props_api, _messages
+from viser.infra import _async_message_buffer
 
 VISER_VERSION = "1.1.1"
 UVICORN_VERSIONS = "0.29–0.58"
@@ -78,11 +84,15 @@ def problems() -> list[str]:
             missing.append(f"{cls.__module__}.{cls.__qualname__}.{name} (set in __init__)")
     for cls, name in (
         (websock, "on_client_connect"),
+        (websock, "get_message_buffer"),
         (viser.infra.WebsockClientConnection, "queue_message"),
         (uvicorn.Server, "capture_signals"),
     ):
         if not callable(getattr(cls, name, None)):
             missing.append(f"{cls.__module__}.{cls.__qualname__}.{name}()")
+    buffer = _async_message_buffer.AsyncMessageBuffer
+    if "message_from_id" not in {f.name for f in dataclasses.fields(buffer)}:
+        missing.append(f"{buffer.__module__}.{buffer.__qualname__}.message_from_id (a dataclass field)")
     for name in CAMERA_MESSAGES:
         if not isinstance(getattr(_messages, name, None), type):
             missing.append(f"viser._messages.{name}")
@@ -128,6 +138,12 @@ def event_loop(server: viser.ViserServer) -> asyncio.AbstractEventLoop:
     if loop is None:
         raise RuntimeError("the viser server has no event loop yet (it is not started)")
     return loop
+
+
+def replayed_message_count(server: viser.ViserServer) -> int:
+    """How many messages `server` keeps to send to every client that connects later (its broadcast
+    buffer's persistent messages, after viser culled the redundant ones)."""
+    return len(server._websock_server.get_message_buffer().message_from_id)
 
 
 def queue_camera_setup(

@@ -98,6 +98,19 @@ def test_a_missing_method_message_class_or_prop_hints_is_named(monkeypatch):
     assert message.split("not there: ", 1)[1].count("; ") == 3  # four problems, one error
 
 
+def test_a_missing_replay_buffer_is_named(monkeypatch):
+    for cls in (viser.infra.WebsockServer, viser.infra.WebsockMessageHandler):
+        monkeypatch.delattr(cls, "get_message_buffer")
+    buffer = viser.infra._async_message_buffer.AsyncMessageBuffer
+    fields = {k: v for k, v in buffer.__dataclass_fields__.items() if k != "message_from_id"}
+    monkeypatch.setattr(buffer, "__dataclass_fields__", fields)  # as a rename of the field would
+    with pytest.raises(ViserInternalsError) as caught:
+        check()
+    message = str(caught.value)
+    assert "WebsockServer.get_message_buffer()" in message
+    assert "AsyncMessageBuffer.message_from_id (a dataclass field)" in message
+
+
 def test_another_viser_version_is_named(monkeypatch):
     monkeypatch.setattr(viser, "__version__", "1.2.0")
     with pytest.raises(ViserInternalsError, match=r"viser 1\.2\.0 installed, not 1\.1\.1"):
@@ -133,6 +146,26 @@ def test_the_event_loop_is_the_one_viser_sends_from(server):
         assert time.monotonic() < deadline
         time.sleep(0.01)
     assert ran == [True]
+
+
+def test_the_replayed_messages_are_what_the_server_broadcasts_and_not_a_clients_own(server):
+    before = viser_internals.replayed_message_count(server)
+    server.scene.add_icosphere("/everyone", radius=0.1)  # on server.scene: replayed to later clients
+    broadcast = viser_internals.replayed_message_count(server)
+    assert broadcast > before
+    probe = open_probe(f"ws://127.0.0.1:{server.get_port()}")
+    try:
+        deadline = time.monotonic() + 10
+        while not server.get_clients():
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        client = next(iter(server.get_clients().values()))
+        client.scene.add_icosphere("/only-this-client", radius=0.1)  # that client's buffer, not the replay
+        client.flush()
+        probe.wait_for(lambda s: "/everyone" in s.nodes and "/only-this-client" in s.nodes, timeout_s=10)
+        assert viser_internals.replayed_message_count(server) == broadcast
+    finally:
+        probe.close()
 
 
 def test_the_camera_messages_reach_the_client(server):

@@ -14,6 +14,7 @@ import msgpack
 import pytest
 import websockets.sync.client as wsc
 
+from app.live import viser_internals
 from app.web import relay
 from tests.app.viser_probe import camera_message, open_probe
 from tests.app.web.study_flow import cookie_header, participant_client, walk_to_active
@@ -158,7 +159,7 @@ def test_a_frame_bomb_is_refused_before_decoding_and_everyone_else_is_still_serv
 
 
 def replay_buffer_size(server) -> int:
-    return len(server.app.state.hunts.local_hub.server._websock_server._broadcast_buffer.message_from_id)
+    return viser_internals.replayed_message_count(server.app.state.hunts.local_hub.server)
 
 
 def test_what_one_participant_sends_never_reaches_another_nor_the_replay_buffer(local_server, admin_headers):
