@@ -219,6 +219,7 @@ async def relay_viser(
             compression=None,
             open_timeout=5,
             ping_interval=None,
+            proxy=None,  # viser is on loopback: never through an HTTP(S)_PROXY of the environment
         )
     except (OSError, websockets.exceptions.WebSocketException, TimeoutError):
         await websocket.close(code=1011, reason="the scene's server is not reachable")

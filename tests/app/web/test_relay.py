@@ -12,11 +12,12 @@ import time
 import httpx
 import msgpack
 import pytest
+import websockets
 import websockets.sync.client as wsc
 
 from app.live import viser_internals
 from app.web import relay
-from tests.app.viser_probe import camera_message, open_probe
+from tests.app.viser_probe import camera_message, decode_frame, open_probe
 from tests.app.web.study_flow import cookie_header, participant_client, walk_to_active
 
 PROTOCOL = {
@@ -203,6 +204,40 @@ def test_what_one_participant_sends_never_reaches_another_nor_the_replay_buffer(
                 view_c.wait_for(lambda s: "/floor" in s.nodes, timeout_s=20)
                 assert not view_c.state.of_type("GuiFormDirtyMessage")
                 assert view_c.state.raw_bytes < 1_000_000
+
+
+DEAD_PROXY = "http://127.0.0.1:9"  # the discard port: nothing listens there
+
+
+def test_the_relay_reaches_viser_directly_whatever_proxy_the_environment_names(
+    local_server, admin_headers, monkeypatch
+):
+    """websockets >= 15 sends a client through the environment's proxy by default, loopback included: the
+    relay's own connection to viser must not, or a lab machine with HTTP(S)_PROXY set serves no hunt."""
+    study = make_study(local_server, admin_headers, "proxied")
+    with participant_client(local_server.url) as client:
+        url, headers = hunting(local_server, client, study, "P8")
+    for name in ("http_proxy", "https_proxy", "all_proxy", "ws_proxy"):
+        for spelled in (name, name.upper()):
+            monkeypatch.setenv(spelled, DEAD_PROXY)
+    for spelled in ("no_proxy", "NO_PROXY"):
+        monkeypatch.delenv(spelled, raising=False)
+    # this client goes to the app directly; only the relay's upstream connection is under test
+    try:
+        ws = wsc.connect(
+            url,
+            subprotocols=[relay.SUBPROTOCOL],
+            additional_headers=headers,
+            origin=local_server.url,
+            max_size=None,
+            proxy=None,
+            open_timeout=20,
+        )
+    except websockets.exceptions.InvalidStatus as exc:  # the relay refuses when it cannot reach viser
+        pytest.fail(f"the relay did not reach viser with {DEAD_PROXY} in the environment: {exc}")
+    with ws:
+        first = ws.recv(timeout=20)  # viser's first frame: the relay is connected upstream
+    assert decode_frame(first).messages
 
 
 GARBAGE = {
