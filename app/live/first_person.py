@@ -18,10 +18,10 @@ client scene (`client.scene`, which viser sends to that client alone).
 |          | what is in view with line of sight, within S_P's radius (the fog radius under fog); re-sent |
 |          | when it changes |
 | `/t/<label>` | each target in S_P with line of sight now: a stand and the object as active training |
-|              | draws it (`static/js/steps/active_training.js`), showing only the features revealed so far — shape |
-|              | unrevealed: a cylinder, colour unrevealed: grey, stripes once revealed striped; the |
-|              | label counts the features read (`K7 ●○○`); a yellow ring when it is in S_I; removed |
-|              | when it leaves the view |
+|              | draws it (`static/js/steps/active_training.js`), showing only the features revealed so |
+|              | far — shape unrevealed: a cylinder, colour unrevealed: grey, stripes once revealed |
+|              | striped; the label counts the features read (`K7 ●○○`); a yellow ring when it is in |
+|              | S_I; removed when it leaves the view |
 | camera | at eye height on the avatar, looking along its heading (re-asserted every frame) |
 
 Never sent: class labels, unrevealed feature values, targets or walls outside the view, target ids (each
