@@ -1,13 +1,26 @@
 """Observation-lag model tests (paper §"Information Cost (Money) Pressure", the DBN inter-slice structure).
 
     fit = fit_lag(logs, max_lag=10, alpha=0.05)    # logs: sim.log.EpisodeLog, grouped by condition
-    fit.conditions["money"].selected_lag            # first m whose lag m+1 model is not better; None: > max
+    fit.conditions["money"].selected_lag            # first m whose lag m+1 model is not better; None: see
+    fit.conditions["money"].selection               #   "selected", "above-max-lag" or "not-tested"
     fit.conditions["money"].last_significant_lag    # 1 + the largest m whose test rejects (1: none does)
+    fit.conditions["money"].flags                   # strategies.fit.flags.Flag: what the data cannot tell
 
 `selected_lag` is the paper's sequential reading (stop at the first m where lag m+1 is not better).
 It stops early when a short-lag test has no power although a longer lag matters (an agent acting on
-old observations only); `last_significant_lag` reads past such gaps, at the price of more false
-rejections among ten tests. Both are reported; neither is tuned here.
+old observations only); `last_significant_lag` reads past such gaps. Both are reported; neither is
+tuned here.
+
+Not tested, and corrected for multiple testing. A test with 0 degrees of freedom (no window in which
+both O_{k-m-1} and D_k vary: G = 0 whatever the agent does) is *not tested*: it has no p-value, is never
+rejected, and the sequential reading cannot stop on it as if lag m were enough — when it reaches one,
+`selected_lag` is None with `selection` "not-tested" and a flag. The tested m form one family, corrected
+by Holm–Bonferroni (family-wise error rate α, no assumption on how the tests depend on each other: they
+share rows, so they are not independent): both readings use the corrected decisions only. The paper's
+sequential reading alone would hold α uncorrected (a fixed-sequence procedure), but the last-rejection
+reading does not, and one correction for both keeps the two comparable. Episodes with no row in the
+common sample (max_lag + 1 steps or fewer) are left out of `episodes`: their number is
+`episodes_without_rows`, and flagged.
 
 The question of the paper: over how many time slices does an observation o(t_k) influence the decisions?
 Model m says the decision at step k depends on the last m observations and the previous decision,
@@ -26,10 +39,11 @@ strata (scipy's `chi2_contingency` default); the tests check this G against pgmp
 
 Sparse tables and dependent rows. The p-value the selection reads is, by default, the χ²(df) p of G:
 the likelihood-ratio test of a Markov chain's order (Anderson & Goodman 1957), which stays valid for the
-dependent rows of a time series when the window holds the dependence. It is not pooled and not
-corrected, and it fails where windows are sparse: a stratum of two rows where x and d both vary adds
-G = 4 ln 2 for one degree of freedom, and on noise with ~5 rows a stratum χ² rejects at α = 0.05 nearly
-every time (the tests show it). `permutations` > 0 replaces it by a permutation p — O_{k-m-1} shuffled
+dependent rows of a time series when the window holds the dependence. It is not pooled (the
+correction across m is Holm's, above), and it fails where windows are sparse: a stratum of two rows
+where x and d both vary adds G = 4 ln 2 for one degree of freedom, and on noise with ~5 rows a stratum
+χ² rejects at α = 0.05 nearly every time (the tests show it; a condition with tests under 5 rows a
+window is flagged "sparse-windows"). `permutations` > 0 replaces it by a permutation p — O_{k-m-1} shuffled
 within each window, seeded, keeping every margin — which holds its level however sparse the windows
 (also shown) but assumes the rows of a window exchangeable; consecutive rows of an episode are not (a
 run of identical rows counts as many), and on 20,000 rows of robot logs, with a few hundred windows
@@ -75,11 +89,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 from scipy.stats import chi2
+
+from strategies.fit.flags import Flag, flag_table
 
 SCHEMA = "treasurehunt.fit.lag/1"
 # The paper's reading of its Fig. "DBN inter-slice structure hypothesis testing results".
@@ -92,6 +108,9 @@ OBSERVATION_STATES = tuple(
 MOTIONS = ("still", "straight", "left", "right")
 TESTS = ("none", "observe", "classify")
 DECISION_STATES = tuple(f"{m}/{t}" for m in MOTIONS for t in TESTS)
+CORRECTION = "Holm-Bonferroni over the tested m (family-wise error rate alpha); 0-df tests are not tested"
+# Below this many rows a window the χ² approximation of G rejects noise far above α (module docstring).
+SPARSE_ROWS_PER_WINDOW = 5.0
 
 
 @dataclass(frozen=True)
@@ -121,21 +140,33 @@ class LagTest:
     m: int  # the null model's lag; the alternative is m + 1
     g: float
     df: int
-    p_value: float  # the one the selection reads: permutation p, or p_chi2 when permutations = 0
+    p_value: float | None  # what the selection reads: permutation p, or p_chi2; None: not tested (df 0)
     log_likelihood_m: float  # of model m on the common rows (nats)
     strata_m: int  # distinct windows of model m seen (D_{k-1} and m observations)
-    p_chi2: float  # asymptotic χ²(df) p of G: too small on sparse windows (see the module docstring)
+    p_chi2: float | None  # asymptotic χ²(df) p of G: too small on sparse windows (module docstring)
+    p_holm: float | None = None  # p_value adjusted by Holm over the tested m; None: not tested
+
+    @property
+    def tested(self) -> bool:
+        return self.df > 0
+
+    def rejected(self, alpha: float) -> bool:
+        """Lag m+1 fits better than lag m, after the correction (an untested m is never rejected)."""
+        return self.p_holm is not None and self.p_holm < alpha
 
 
 @dataclass(frozen=True)
 class ConditionResult:
     condition: str
-    episodes: int
+    episodes: int  # episodes with at least one row in the common sample
     rows: int  # rows in the common sample
     tests: tuple[LagTest, ...]  # m = 1..max_lag
-    selected_lag: int | None  # first m with p ≥ α; None when every test rejected (lag > max_lag)
-    last_significant_lag: int  # 1 + the largest m with p < α; max_lag + 1 when the last test rejects
+    selected_lag: int | None  # first m not rejected (corrected); None: see `selection`
+    last_significant_lag: int | None  # 1 + the largest rejected m (1: none); None: no m was tested
     paper_selected_lag: int | None
+    selection: str = "selected"  # or "above-max-lag" (every m rejected), "not-tested" (stopped at 0 df)
+    episodes_without_rows: int = 0  # given but too short for the common sample: not in `episodes`
+    flags: tuple[Flag, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -155,7 +186,9 @@ class LagFit:
             "max_lag": self.max_lag,
             "alpha": self.alpha,
             "null_hypothesis": "lag m+1 fits the decisions no better than lag m (conditional G-test)",
-            "selection": "first m in 1..max_lag whose test is not rejected (p >= alpha); null: > max_lag",
+            "correction": CORRECTION,
+            "selection": "first m in 1..max_lag whose test is not rejected after the correction; null: "
+            "every test rejected (lag > max_lag) or the first unrejected m is not tested (see flags)",
             "window": "D_{k-1}, O_{k-1..k-m}" if self.previous_decision else "O_{k-1..k-m}",
             "p_value": f"within-window permutation, {self.permutations} draws"
             if self.permutations
@@ -171,8 +204,10 @@ class LagFit:
             "conditions": {
                 name: {
                     "episodes": c.episodes,
+                    "episodes_without_rows": c.episodes_without_rows,
                     "rows": c.rows,
                     "selected_lag": c.selected_lag,
+                    "selection": c.selection,
                     "last_significant_lag": c.last_significant_lag,
                     "paper_selected_lag": c.paper_selected_lag,
                     "tests": [
@@ -180,13 +215,17 @@ class LagFit:
                             "m": t.m,
                             "G": t.g,
                             "df": t.df,
+                            "tested": t.tested,
                             "p_value": t.p_value,
                             "p_chi2": t.p_chi2,
+                            "p_holm": t.p_holm,
+                            "rejected": t.rejected(self.alpha),
                             "log_likelihood_m": t.log_likelihood_m,
                             "strata_m": t.strata_m,
                         }
                         for t in c.tests
                     ],
+                    "flags": flag_table(c.flags),
                 }
                 for name, c in self.conditions.items()
             },
@@ -372,7 +411,7 @@ def lag_tests(
     for m in range(1, max_lag + 1):
         x = windows[:, m]  # O_{k-m-1}
         g, df = conditional_g_test(d, x, strata)
-        p_chi2 = float(chi2.sf(g, df)) if df > 0 else 1.0
+        p_chi2 = float(chi2.sf(g, df)) if df > 0 else None  # 0 df: G = 0 whatever the data, no test
         p = p_chi2
         if permutations and df > 0:
             p = permutation_p(d, x, strata, g, permutations, rng)
@@ -380,20 +419,112 @@ def lag_tests(
         ll = _log_likelihood(d, strata) if len(d) else 0.0
         tests.append(LagTest(m, g, df, p, ll, n_strata, p_chi2))
         strata = np.unique(strata * n_codes + x, return_inverse=True)[1].ravel()  # the window grows
-    return len(d), tuple(tests)
+    return len(d), holm_adjusted(tests)
+
+
+def holm_adjusted(tests: Iterable[LagTest]) -> tuple[LagTest, ...]:
+    """The tests with `p_holm` set: Holm's step-down adjustment of `p_value` over the tested ones,
+    p_holm(i) = max over j ≤ i of min(1, (n − j + 1) p(j)) with p(1) ≤ … ≤ p(n); untested: None."""
+    tests = tuple(tests)
+    tested = sorted((t for t in tests if t.tested), key=lambda t: t.p_value)
+    adjusted: dict[int, float] = {}
+    running = 0.0
+    for rank, t in enumerate(tested):
+        running = max(running, min(1.0, (len(tested) - rank) * t.p_value))
+        adjusted[t.m] = running
+    return tuple(replace(t, p_holm=adjusted.get(t.m)) for t in tests)
+
+
+def sequential_stop(tests: Iterable[LagTest], alpha: float) -> tuple[int | None, str]:
+    """Where the paper's reading stops: (m, "selected") at the first m not rejected after the correction,
+    (m, "not-tested") when that first unrejected m has no degree of freedom, (None, "above-max-lag")
+    when every test rejects."""
+    for t in tests:
+        if not t.tested:
+            return t.m, "not-tested"
+        if not t.rejected(alpha):
+            return t.m, "selected"
+    return None, "above-max-lag"
 
 
 def select_lag(tests: Iterable[LagTest], alpha: float) -> int | None:
-    """The paper's reading: the first m whose test is not rejected; None if all are."""
-    for t in tests:
-        if t.p_value >= alpha:
-            return t.m
-    return None
+    """The paper's reading on the corrected tests: the first m not rejected; None when every test is
+    rejected or the walk reaches an untested m first (`sequential_stop` says which)."""
+    m, status = sequential_stop(tests, alpha)
+    return m if status == "selected" else None
 
 
-def last_significant_lag(tests: Iterable[LagTest], alpha: float) -> int:
-    """1 + the largest m whose test is rejected (lag m+1 better than m); 1 when none is."""
-    return 1 + max((t.m for t in tests if t.p_value < alpha), default=0)
+def last_significant_lag(tests: Iterable[LagTest], alpha: float) -> int | None:
+    """1 + the largest m whose corrected test rejects (lag m+1 better than m); 1 when none does; None
+    when no m was tested at all (nothing to read)."""
+    tests = tuple(tests)
+    if not any(t.tested for t in tests):
+        return None
+    return 1 + max((t.m for t in tests if t.rejected(alpha)), default=0)
+
+
+def condition_flags(
+    tests: Sequence[LagTest],
+    alpha: float,
+    rows: int,
+    episodes_without_rows: int,
+    episodes_given: int,
+    max_lag: int,
+    chi2_p: bool,
+) -> tuple[Flag, ...]:
+    """What one condition's tests cannot tell, one flag per parameter and reason."""
+    flags = [
+        Flag(
+            f"test m={t.m}",
+            "not-tested",
+            f"0 degrees of freedom (G = 0): in no window of D_(k-1), O_(k-1..k-{t.m}) do both "
+            f"O_(k-{t.m + 1}) and D_k vary, so the {rows} rows cannot tell lag {t.m + 1} from lag {t.m}",
+        )
+        for t in tests
+        if not t.tested
+    ]
+    m, status = sequential_stop(tests, alpha)
+    if status == "not-tested":
+        flags.append(
+            Flag(
+                "selected_lag",
+                "not-tested",
+                f"the sequential reading stops at test m={m}, which is not tested (0 df): whether lag "
+                f"{m + 1} fits better than lag {m} is unknown, so no lag is selected",
+            )
+        )
+    elif status == "above-max-lag":
+        flags.append(
+            Flag(
+                "selected_lag",
+                "above-max-lag",
+                f"every test m=1..{max_lag} rejects after the correction: the lag is > {max_lag}",
+            )
+        )
+    if not any(t.tested for t in tests):
+        flags.append(Flag("last_significant_lag", "not-tested", "no test has a degree of freedom"))
+    if chi2_p:
+        sparse = [t.m for t in tests if t.tested and rows < SPARSE_ROWS_PER_WINDOW * t.strata_m]
+        if sparse:
+            flags.append(
+                Flag(
+                    "p_value",
+                    "sparse-windows",
+                    f"tests m={', '.join(map(str, sparse))} have fewer than {SPARSE_ROWS_PER_WINDOW:g} rows "
+                    "a window, where the chi2 p rejects noise far above alpha (--permutations holds its "
+                    "level there)",
+                )
+            )
+    if episodes_without_rows:
+        flags.append(
+            Flag(
+                "episodes",
+                "skipped",
+                f"{episodes_without_rows} of {episodes_given} episodes have no row in the common sample "
+                f"(it needs more than {max_lag + 1} steps) and are not counted",
+            )
+        )
+    return tuple(flags)
 
 
 def fit_lag(
@@ -433,13 +564,20 @@ def fit_lag(
                 f"condition {name!r}: no usable rows: the lag tests need episodes of more than "
                 f"{max_lag + 1} steps, the longest of its {len(episodes)} has {longest}"
             )
+        with_rows = sum(len(e.decision) > max_lag + 1 for e in episodes)  # as `lagged_windows` keeps them
+        m, status = sequential_stop(tests, alpha)
         results[name] = ConditionResult(
             name,
-            len(episodes),
+            with_rows,
             rows,
             tests,
-            select_lag(tests, alpha),
+            m if status == "selected" else None,
             last_significant_lag(tests, alpha),
             PAPER_SELECTED_LAG.get(name),
+            selection=status,
+            episodes_without_rows=len(episodes) - with_rows,
+            flags=condition_flags(
+                tests, alpha, rows, len(episodes) - with_rows, len(episodes), max_lag, not permutations
+            ),
         )
     return LagFit(max_lag, float(alpha), disc, previous_decision, permutations, results)

@@ -49,7 +49,7 @@ def test_fit_lag_writes_the_document_and_figures(logs, tmp_path, capsys):
         assert all(t["p_value"] == t["p_chi2"] for t in c["tests"])  # χ² unless --permutations
     assert doc["p_value"] == "asymptotic chi2(df)"
     stdout = capsys.readouterr().out
-    assert "none: 2 episodes" in stdout and "(paper: 9)" in stdout
+    assert "none: 2 episodes" in stdout and "(paper: 9)" in stdout and "flags:" in stdout
     with (figures / "lag_tests.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 10
@@ -81,6 +81,38 @@ def test_fit_lag_permutation_p_values(logs, tmp_path, capsys):
     doc = json.loads(out.read_text())
     assert doc["p_value"] == "within-window permutation, 50 draws"
     assert all(1 / 51 <= t["p_value"] <= 1 for t in doc["conditions"]["none"]["tests"])
+
+
+def test_a_scripted_participant_gets_not_tested_and_the_same_flags_on_console_and_in_json(tmp_path, capsys):
+    """The case that found it: a scripted participant's hunts printed "selected lag 1" from a test with
+    0 degrees of freedom and counted its empty episodes. Driving straight all the time, its decision
+    never varies: no test has a degree of freedom."""
+    path = tmp_path / "scripted.jsonl"
+    scenario = load_scenario("human-study")
+    with JsonlWriter(path) as w:
+        for seed, steps in ((1, 300), (2, 4)):  # the second is too short for the common sample
+            agent = make_strategy("script", params={"max_turn_frac": 0.0})
+            run_episode(Episode(scenario, "money", seed), agent, log=w, max_steps=steps)
+    out = tmp_path / "lag.json"
+    assert main(["fit", "lag", str(path), "--out", str(out), "--max-lag", "3"]) == 0, capsys.readouterr().err
+    c = json.loads(out.read_text())["conditions"]["money"]
+    assert c["episodes"] == 1 and c["episodes_without_rows"] == 1 and c["rows"] == 300 - 4
+    assert c["selected_lag"] is None and c["selection"] == "not-tested"
+    assert c["last_significant_lag"] is None
+    assert all(not t["tested"] and t["p_value"] is None and not t["rejected"] for t in c["tests"])
+    assert {(f["parameter"], f["flag"]) for f in c["flags"]} >= {
+        ("test m=1", "not-tested"),
+        ("selected_lag", "not-tested"),
+        ("episodes", "skipped"),
+    }
+    stdout = capsys.readouterr().out
+    assert "money: 1 episodes (1 without rows left out), 296 rows, 0 of 3 tests tested" in stdout
+    assert "selected lag none (not tested)" in stdout and "Holm-Bonferroni" in stdout
+    for f in c["flags"]:  # every flag of the file is a row of the console's table
+        assert any(
+            f["parameter"] in line and f["flag"] in line and f["reason"] in line
+            for line in stdout.splitlines()
+        )
 
 
 def _error(capsys, argv):

@@ -4,9 +4,10 @@
     treasurehunt fit recover lag --agents 50 --seed 0 --out DIR [--episodes-per-agent 3]
 
 `fit lag` reads episode logs (several episodes a file allowed), runs `strategies.fit.lag.fit_lag` per
-condition and writes its JSON document (schema `treasurehunt.fit.lag/1`: p-value, G and df per m, the
-selected lag and the paper's beside it). With `--figures`: `lag_tests.csv` (one row per condition × m),
-`lagged_tables.csv` (the counts of (O_{k-m}, D_k), m = 1..max_lag, non-zero cells) and
+condition and writes its JSON document (schema `treasurehunt.fit.lag/1`: G, df, p-value and its
+Holm-corrected value per m, "not tested" where df is 0, the selected lag and the paper's beside it, and a
+flags table per condition) and prints the same, flags included. With `--figures`: `lag_tests.csv` (one
+row per condition × m), `lagged_tables.csv` (the counts of (O_{k-m}, D_k), m = 1..max_lag, non-zero cells) and
 `lag_pvalues.png` (p-value against m per condition, α marked). With `--params-dir`: per condition
 `lagged_<condition>.json`, the `lagged` strategy's parameter file with delay_steps = selected lag − 1
 (row k's decision acts on row k − 1's observation: lag 1 is no delay), so that `--params` runs an agent
@@ -18,7 +19,8 @@ see `strategies.lagged`), runs `lagged` (base `--base`) through `sim.runner.run_
 writes `recovery.csv` (true and selected lags, p-values), `confusion_<condition>_<rule>.csv`,
 `recovery.json` (Pearson r, bias, exact and ±1 agreement per condition and selection rule) and
 `recovery_confusion.png`. A selected lag of "> max_lag" counts as max_lag + 1 in r and bias, and has
-its own column in the confusion matrix.
+its own column in the confusion matrix; an agent whose reading stopped at an untested m has no lag and
+is left out of both, counted as `not_tested`.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 from pathlib import Path
 
 from app.commands.options import nonnegative_int
@@ -87,21 +90,39 @@ def run_fit(args: argparse.Namespace) -> int:
 
     logs = load_episode_logs(args.logs)
     result = fit_lag(logs, **_fit_options(args), seed=args.seed)
+    document = result.to_document()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result.to_document(), indent=1) + "\n", encoding="utf-8")
-    for name, c in result.conditions.items():
-        selected = c.selected_lag if c.selected_lag is not None else f"> {result.max_lag}"
-        paper = c.paper_selected_lag if c.paper_selected_lag is not None else "-"
-        print(
-            f"{name}: {c.episodes} episodes, {c.rows} rows: selected lag {selected} (paper: {paper}); "
-            f"last significant lag {c.last_significant_lag}"
-        )
+    args.out.write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
+    print_document(document)
     if args.figures is not None:
         _write_figures(result, logs, args.figures)
     if args.params_dir is not None:
         _write_params(result, args.params_dir, args.base)
     print(f"wrote {args.out}")
     return 0
+
+
+def print_document(document: dict) -> None:
+    """The console summary, read from the document written to --out (so the two cannot disagree)."""
+    from app.commands.fit.flags import print_flags
+
+    print(f"tests corrected by {document['correction']}")
+    for name, c in document["conditions"].items():
+        selected = {
+            "selected": c["selected_lag"],
+            "above-max-lag": f"> {document['max_lag']}",
+            "not-tested": "none (not tested)",
+        }[c["selection"]]
+        last = c["last_significant_lag"] if c["last_significant_lag"] is not None else "none (not tested)"
+        paper = c["paper_selected_lag"] if c["paper_selected_lag"] is not None else "-"
+        without = c["episodes_without_rows"]
+        skipped = f" ({without} without rows left out)" if without else ""
+        tested = sum(t["tested"] for t in c["tests"])
+        print(
+            f"{name}: {c['episodes']} episodes{skipped}, {c['rows']} rows, {tested} of {len(c['tests'])} "
+            f"tests tested: selected lag {selected} (paper: {paper}); last significant lag {last}"
+        )
+        print_flags(c["flags"])
 
 
 def _write_params(result, folder: Path, base: str) -> None:
@@ -113,7 +134,8 @@ def _write_params(result, folder: Path, base: str) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     for name, c in result.conditions.items():
         if c.selected_lag is None:
-            print(f"{name}: no lagged parameters (selected lag > {result.max_lag})")
+            why = "not tested" if c.selection == "not-tested" else f"> {result.max_lag}"
+            print(f"{name}: no lagged parameters (selected lag {why})")
             continue
         path = folder / f"lagged_{name.replace('+', '_').replace('=', '-')}.json"
         save_params("lagged", LaggedParams(base=base, delay_steps=c.selected_lag - 1), path)
@@ -126,10 +148,16 @@ def _write_figures(result, logs, folder: Path) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     with open(folder / "lag_tests.csv", "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
-        w.writerow(["condition", "m", "G", "df", "p_value", "p_chi2", "log_likelihood_m", "strata_m"])
+        w.writerow(
+            ["condition", "m", "G", "df", "tested", "p_value", "p_chi2", "p_holm", "rejected",
+             "log_likelihood_m", "strata_m"]
+        )  # fmt: skip
         for name, c in result.conditions.items():
             for t in c.tests:
-                w.writerow([name, t.m, t.g, t.df, t.p_value, t.p_chi2, t.log_likelihood_m, t.strata_m])
+                w.writerow(
+                    [name, t.m, t.g, t.df, t.tested, t.p_value, t.p_chi2, t.p_holm, t.rejected(result.alpha),
+                     t.log_likelihood_m, t.strata_m]
+                )  # fmt: skip
     by_condition: dict[str, list] = {}
     for log in logs:
         ep = encode_episode(log, result.discretisation)
@@ -154,26 +182,29 @@ def _plot_pvalues(result, path: Path, title: str | None = None) -> None:
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     floor = 1e-300  # p underflows to 0 for huge G; draw it at the floor
+
+    def shown(p):  # an untested m (0 df) has no p: a gap in the line
+        return math.nan if p is None else max(p, floor)
+
     for name, c in result.conditions.items():
         ms = [t.m for t in c.tests]
-        sel = c.selected_lag if c.selected_lag is not None else f">{result.max_lag}"
+        sel = {"selected": c.selected_lag, "above-max-lag": f">{result.max_lag}"}.get(c.selection, "n/t")
         paper = f", paper {c.paper_selected_lag}" if c.paper_selected_lag is not None else ""
         (line,) = ax.semilogy(
             ms,
-            [max(t.p_value, floor) for t in c.tests],
+            [shown(t.p_holm) for t in c.tests],
             marker="o",
             label=f"{name} ({c.episodes} ep.): selected {sel}{paper}",
         )
-        if result.permutations:
-            ax.semilogy(ms, [max(t.p_chi2, floor) for t in c.tests], ":", color=line.get_color(), lw=1)
+        ax.semilogy(ms, [shown(t.p_value) for t in c.tests], ":", color=line.get_color(), lw=1)
+        untested = [t.m for t in c.tests if not t.tested]
+        if untested:
+            ax.plot(untested, [1.0] * len(untested), "x", color=line.get_color())
     ax.axhline(result.alpha, color="grey", linestyle="--", label=f"α = {result.alpha:g}")
     ax.set_ylim(top=3.0)  # p ≤ 1; a p that underflowed to 0 is drawn at 1e-300
     ax.set_xlabel("m (null: lag m+1 fits no better than lag m)")
-    ax.set_ylabel(
-        f"p-value (permutation, {result.permutations} draws; dotted: χ²)"
-        if result.permutations
-        else "p-value (χ²)"
-    )
+    kind = f"permutation, {result.permutations} draws" if result.permutations else "χ²"
+    ax.set_ylabel(f"p, Holm-corrected ({kind})\ndotted: uncorrected; x: not tested")
     ax.set_xticks(range(1, result.max_lag + 1))
     ax.set_title(title or "observation-lag tests per condition")
     ax.legend(fontsize=8)
@@ -242,6 +273,7 @@ def run_recover(args: argparse.Namespace) -> int:
                         "delay_steps": int(delay),
                         "true_lag": int(delay) + 1,
                         "selected_lag": c.selected_lag,
+                        "selection": c.selection,
                         "last_significant_lag": c.last_significant_lag,
                         "rows": c.rows,
                         **{f"p_m{t.m}": t.p_value for t in c.tests},
@@ -252,20 +284,35 @@ def run_recover(args: argparse.Namespace) -> int:
     summary = _write_recovery(rows, conditions, args)
     for condition, by_rule in summary["conditions"].items():
         for rule in RULES:
-            st = by_rule[rule]
-            r = "n/a" if st["pearson_r"] is None else f"{st['pearson_r']:.3f}"
-            print(
-                f"{condition}, {rule}: r = {r}, bias = {st['bias']:+.2f}, exact {st['exact']:.0%}, "
-                f"within ±1 {st['within_one']:.0%} ({by_rule['agents']} agents)"
-            )
+            print(f"{condition}, {rule}: {_scores(by_rule[rule])} ({by_rule['agents']} agents)")
     print(f"wrote {args.out}/recovery.csv, recovery.json, confusion_*.csv, recovery_confusion.png")
     return 0
 
 
 RULES = {
-    "selected_lag": "first m not rejected (the paper's reading)",
-    "last_significant_lag": "1 + last m rejected",
+    "selected_lag": "first m not rejected (the paper's reading, Holm-corrected)",
+    "last_significant_lag": "1 + last m rejected (Holm-corrected)",
 }
+
+
+def _scores(st: dict, digits: int = 3) -> str:
+    if st["bias"] is None:
+        return f"no agent's lag was tested ({st['not_tested']} not tested)"
+    r = "n/a" if st["pearson_r"] is None else f"{st['pearson_r']:.{digits}f}"
+    untested = f", {st['not_tested']} not tested" if st["not_tested"] else ""
+    return (
+        f"r = {r}, bias = {st['bias']:+.2f}, exact {st['exact']:.0%}, within ±1 {st['within_one']:.0%}"
+        f"{untested}"
+    )
+
+
+def _recovered(row: dict, rule: str, max_lag: int) -> int | None:
+    """The lag a rule read for an agent, "> max_lag" as max_lag + 1; None: not tested (no lag to score)."""
+    if rule == "selected_lag":
+        if row["selection"] == "not-tested":
+            return None
+        return row["selected_lag"] or max_lag + 1
+    return row[rule]
 
 
 def _write_recovery(rows: list[dict], conditions: list[str], args: argparse.Namespace) -> dict:
@@ -288,11 +335,12 @@ def _write_recovery(rows: list[dict], conditions: list[str], args: argparse.Name
     }
     matrices = {}
     for condition in conditions:
-        mine = [r for r in rows if r["condition"] == condition]
-        true = np.array([r["true_lag"] for r in mine], dtype=int)
-        summary["conditions"][condition] = {"agents": len(mine)}
+        everyone = [r for r in rows if r["condition"] == condition]
+        summary["conditions"][condition] = {"agents": len(everyone)}
         for rule in RULES:
-            sel = np.array([r[rule] or max_lag + 1 for r in mine], dtype=int)
+            mine = [r for r in everyone if _recovered(r, rule, max_lag) is not None]
+            true = np.array([r["true_lag"] for r in mine], dtype=int)
+            sel = np.array([_recovered(r, rule, max_lag) for r in mine], dtype=int)
             matrix = np.zeros((max_lag, max_lag + 1), dtype=int)
             np.add.at(matrix, (true - 1, sel - 1), 1)
             matrices[condition, rule] = matrix
@@ -302,11 +350,13 @@ def _write_recovery(rows: list[dict], conditions: list[str], args: argparse.Name
                 for t in range(max_lag):
                     w.writerow([t + 1, *matrix[t].tolist()])
             varied = len(mine) > 1 and true.std() > 0 and sel.std() > 0
+            scored = len(mine) > 0
             summary["conditions"][condition][rule] = {
+                "not_tested": len(everyone) - len(mine),
                 "pearson_r": float(np.corrcoef(true, sel)[0, 1]) if varied else None,
-                "bias": float(np.mean(sel - true)),
-                "exact": float(np.mean(sel == true)),
-                "within_one": float(np.mean(np.abs(sel - true) <= 1)),
+                "bias": float(np.mean(sel - true)) if scored else None,
+                "exact": float(np.mean(sel == true)) if scored else None,
+                "within_one": float(np.mean(np.abs(sel - true) <= 1)) if scored else None,
                 "above_max": int(np.sum(sel > max_lag)),
                 "mean_by_true_lag": {
                     int(t): float(np.mean(sel[true == t])) for t in sorted(set(true.tolist()))
@@ -337,12 +387,7 @@ def _plot_confusion(matrices: dict, labels: list[str], summary: dict, path: Path
                         ax.text(s, t, str(matrix[t, s]), ha="center", va="center", fontsize=8)
             ax.plot(range(matrix.shape[0]), range(matrix.shape[0]), color="red", lw=0.8, alpha=0.6)
             st = summary["conditions"][condition][rule]
-            r = "n/a" if st["pearson_r"] is None else f"{st['pearson_r']:.2f}"
-            ax.set_title(
-                f"{condition}, {RULES[rule]}\nr = {r}, bias {st['bias']:+.2f}, exact {st['exact']:.0%}, "
-                f"±1 {st['within_one']:.0%}",
-                fontsize=9,
-            )
+            ax.set_title(f"{condition}, {RULES[rule]}\n{_scores(st, 2)}", fontsize=9)
             ax.set_xticks(range(len(labels)), labels)
             ax.set_yticks(range(matrix.shape[0]), labels[:-1])
             ax.set_xlabel("selected lag")

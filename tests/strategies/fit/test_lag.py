@@ -19,14 +19,18 @@ from strategies.fit.lag import (
     OBSERVATION_STATES,
     Discretisation,
     EncodedEpisode,
+    LagTest,
+    condition_flags,
     conditional_g_test,
     encode_episode,
     fit_lag,
+    holm_adjusted,
     lag_tests,
     lagged_table,
     last_significant_lag,
     permutation_p,
     select_lag,
+    sequential_stop,
 )
 from strategies.registry import make_strategy
 
@@ -133,17 +137,62 @@ def test_a_known_lag_is_found_in_coded_data(lag):
     assert select_lag(tests, 0.05) == lag
 
 
-def test_selection_rules():
-    from strategies.fit.lag import LagTest
+def _tests(*ps):
+    """LagTests with the given p-values, Holm-corrected; None is a test with 0 degrees of freedom."""
+    return holm_adjusted(
+        LagTest(m, 0.0, 0 if p is None else 1, p, 0.0, 1, p) for m, p in enumerate(ps, start=1)
+    )
 
-    def tests(*ps):
-        return [LagTest(m, 0.0, 1, p, 0.0, 1, p) for m, p in enumerate(ps, start=1)]
 
-    assert select_lag(tests(0.001, 0.5, 0.001, 0.9), 0.05) == 2
-    assert last_significant_lag(tests(0.001, 0.5, 0.001, 0.9), 0.05) == 4
-    assert select_lag(tests(0.001, 0.001), 0.05) is None
-    assert last_significant_lag(tests(0.001, 0.001), 0.05) == 3
-    assert last_significant_lag(tests(0.5, 0.5), 0.05) == 1
+def test_selection_rules_read_the_corrected_tests():
+    assert select_lag(_tests(0.001, 0.5, 0.001, 0.9), 0.05) == 2
+    assert last_significant_lag(_tests(0.001, 0.5, 0.001, 0.9), 0.05) == 4
+    assert select_lag(_tests(0.001, 0.001), 0.05) is None
+    assert sequential_stop(_tests(0.001, 0.001), 0.05) == (None, "above-max-lag")
+    assert last_significant_lag(_tests(0.001, 0.001), 0.05) == 3
+    assert last_significant_lag(_tests(0.5, 0.5), 0.05) == 1
+    # Uncorrected, 0.03 < 0.05 would select 4 and read a last significant lag of 4; Holm multiplies the
+    # second-smallest of four p-values by 3, the third by 2: 0.06, not rejected.
+    assert select_lag(_tests(0.001, 0.001, 0.03, 0.5), 0.05) == 3
+    assert last_significant_lag(_tests(0.001, 0.001, 0.03, 0.5), 0.05) == 3
+
+
+def test_holm_matches_statsmodels_and_skips_the_untested():
+    from statsmodels.stats.multitest import multipletests  # pgmpy's dependency
+
+    ps = [0.01, None, 0.04, 0.03, 0.2, 0.005, None, 0.6]
+    tests = _tests(*ps)
+    tested = [p for p in ps if p is not None]
+    _, expected, _, _ = multipletests(tested, alpha=0.05, method="holm")
+    assert [t.p_holm for t in tests if t.tested] == pytest.approx(list(expected), rel=1e-12)
+    assert [t.p_holm for t in tests if not t.tested] == [None, None]
+    assert not any(t.rejected(0.05) for t in tests if not t.tested)
+
+
+def test_a_zero_df_test_is_not_tested_never_a_selected_lag():
+    """The case that found it: a study export's `fit lag` printed "selected lag 1" from a test with G = 0,
+    df = 0, p = 1, and "last significant lag 11" from p = 0.046 among ten uncorrected tests."""
+    issue = _tests(None, *[0.3] * 8, 0.046)
+    assert sequential_stop(issue, 0.05) == (1, "not-tested")
+    assert select_lag(issue, 0.05) is None
+    assert last_significant_lag(issue, 0.05) == 1  # 0.046 × 9 tested: not rejected
+    assert last_significant_lag(_tests(None, None), 0.05) is None  # nothing tested: nothing to read
+
+    # Coded data whose decision never varies within a window: every test has 0 df.
+    rng = np.random.default_rng(4)
+    still = EncodedEpisode("none", rng.integers(0, 4, 400), np.zeros(400, dtype=np.int64))
+    rows, tests = lag_tests([still], max_lag=3)
+    assert [(t.df, t.g, t.p_value, t.p_chi2, t.p_holm) for t in tests] == [(0, 0.0, None, None, None)] * 3
+    flags = condition_flags(tests, 0.05, rows, 1, 2, 3, chi2_p=True)
+    assert [(f.parameter, f.flag) for f in flags] == [
+        ("test m=1", "not-tested"),
+        ("test m=2", "not-tested"),
+        ("test m=3", "not-tested"),
+        ("selected_lag", "not-tested"),
+        ("last_significant_lag", "not-tested"),
+        ("episodes", "skipped"),
+    ]
+    assert "0 degrees of freedom" in flags[0].reason and "1 of 2 episodes" in flags[-1].reason
 
 
 # ------------------------------------------------------------------------------------------------
@@ -208,6 +257,20 @@ def test_fit_lag_groups_by_condition_and_reports_the_paper(episode_logs):
     doc = fit.to_document()
     assert doc["schema"] == "treasurehunt.fit.lag/1"
     assert doc["conditions"]["none"]["tests"][0]["m"] == 1
+    assert doc["correction"].startswith("Holm-Bonferroni")
+    for c in doc["conditions"].values():
+        assert c["episodes_without_rows"] == 0 and isinstance(c["flags"], list)
+        assert all(t["p_holm"] >= t["p_value"] for t in c["tests"] if t["tested"])
+
+
+def test_episodes_without_rows_are_not_counted(episode_logs):
+    short = parse_rows([*episode_logs[0].rows[:6], episode_logs[0].end])  # 5 steps: no row at k >= 5
+    empty = parse_rows([episode_logs[0].header, episode_logs[0].end])
+    c = fit_lag([episode_logs[0], short, empty], max_lag=4).conditions["none"]
+    assert c.episodes == 1 and c.episodes_without_rows == 2
+    assert c.rows == len(episode_logs[0].steps) - 5
+    (skipped,) = [f for f in c.flags if f.parameter == "episodes"]
+    assert skipped.flag == "skipped" and "2 of 3 episodes" in skipped.reason
 
 
 def test_a_wider_centre_changes_the_observation_codes(episode_logs):
