@@ -120,7 +120,10 @@ def load_params(strategy_name: str, cls: type[P], path: str | Path) -> P:
 
 
 def params_from_document(strategy_name: str, cls: type[P], data: Any, source: str = "<params>") -> P:
-    """The parameters in a parsed parameter file (`{"strategy": NAME, "params": {...}}`), checked."""
+    """The parameters in a parsed parameter file (`{"strategy": NAME, "params": {...}}`), checked. A fit's
+    report whose writer refused to put parameters in it says why under "params_refused"; that is the error."""
+    if isinstance(data, dict) and "params" not in data and isinstance(data.get("params_refused"), str):
+        raise ValueError(f"{source}: holds no parameters: {data['params_refused']}")
     if not isinstance(data, dict) or "params" not in data:
         raise ValueError(f'{source}: expected {{"strategy": ..., "params": {{...}}}}')
     if data.get("strategy") != strategy_name:

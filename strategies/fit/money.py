@@ -14,7 +14,8 @@ The model is **sample-based MaxEnt over candidate decisions**, not a discretised
 |             | P(τ) ∝ exp(θ·f_τ) with each decision's candidates as the set of "paths" |
 | fit | maximum likelihood (Newton on the concave log-likelihood; gradient = observed minus expected |
 |     | feature counts, Ziebart's gradient) with a weak ridge (1e-4) that keeps separable data finite |
-| uncertainty | percentile bootstrap over episodes (episodes are the independent units, decisions are not) |
+| uncertainty | percentile bootstrap over episodes (episodes are the independent units, decisions are not), |
+|             | only from `MIN_BOOTSTRAP_EPISODES` episodes on (below: no interval, flagged) |
 
 Why not the grid MDP (cells × heading × budget left × targets' revealed state): the revealed state of 30
 targets with 3 features each has 4^30 values, so any exact tabular MDP must drop it — and with it the test
@@ -37,6 +38,21 @@ the log, so decision points start at step 1. Refused tests are ignored. A visit 
 on one target; it ends with that target's classification (or with a test on another target: a visit left
 unclassified, whose target stays a candidate). A visit still open when the episode ends is censored (its k
 is unknown) and dropped.
+
+What little data cannot tell (`MoneyFit.flags`, `strategies.fit.flags.Flag`; listed in docs/results.md):
+
+- *no-interval*: a bootstrap over fewer than `MIN_BOOTSTRAP_EPISODES` = 5 episodes is not run. Resampling
+  n units draws the same unit n times with probability n^(1−n) — 50 % at 2, 11 % at 3, 1.6 % at 4, 0.16 %
+  at 5 — so below 5 the 2.5 % and 97.5 % ends are fits of one repeated episode (one episode: the interval
+  is the estimate itself, of zero width), not a sampling distribution. The estimate is kept, the interval
+  is null. An interval of zero width or with both ends unbounded is not reported either.
+- *not-identified*: β_B and β_J are told apart only by how many features a visit reads (ΔB is concave in
+  k). With fewer than `MIN_READING_DECISIONS` = 20 decisions that read a feature, the recovery in
+  docs/results.md gives r 0.28 (β_B) and 0.15 (β_J) against 0.95 from 20 on: the data fix only the net
+  value of the first feature, β_B·v(1) − β_J. Both are flagged, and so are I_IG and I_IC, which hold β_B.
+- *flat*: a weight whose feature is the same for every candidate of every decision has a flat likelihood.
+- *wrong-sign*: a β < 0 contradicts the model (information is worth having, distance and money cost);
+  a ratio whose denominator is ≤ 0 is *undefined*, null with its interval.
 """
 
 from __future__ import annotations
@@ -51,10 +67,16 @@ from scipy.special import logsumexp
 
 from sim.log import EpisodeLog
 from sim.model import MeasurementModel
+from strategies.fit.flags import Flag, flag_table
 
 FEATURES = ("B_bits", "D_m", "J")
 WEIGHTS = ("omega_B", "omega_D", "omega_J")  # of V = ω_B B − ω_D D − ω_J J, per bit, per metre, per feature
+INDICES = ("I_IG", "I_IC")  # ω_B/ω_D [m/bit], ω_B/ω_J [features/bit]
 _SIGN = np.array([1.0, -1.0, -1.0])  # utility = f · (SIGN * β)
+MIN_BOOTSTRAP_EPISODES = 5  # fewer: no bootstrap interval (the module docstring says why 5)
+MIN_READING_DECISIONS = 20  # fewer decisions that read a feature: β_B and β_J not identified (docstring)
+# Flags that make a weight unfit for a parameter file (an agent run from it would not be this person).
+UNFIT_FOR_PARAMS = frozenset({"not-identified", "flat", "wrong-sign"})
 
 
 @dataclass(frozen=True)
@@ -202,9 +224,13 @@ def decisions_from_log(
     return out
 
 
+Interval = tuple[float, float]
+
+
 @dataclass(frozen=True)
 class MoneyFit:
-    """β = ω/τ of one condition (per bit, per metre, per feature), with bootstrap intervals."""
+    """β = ω/τ of one condition (per bit, per metre, per feature), with bootstrap intervals where the
+    episodes allow one, and the flags of what the data leave undetermined."""
 
     condition: str
     n_episodes: int
@@ -213,31 +239,42 @@ class MoneyFit:
     beta: tuple[float, float, float]  # (ω_B, ω_D, ω_J) / τ
     log_likelihood: float
     log_likelihood_null: float  # uniform choice among the candidates
-    beta_ci: tuple[tuple[float, float], ...] = ()  # 95 % percentile intervals, one per weight
-    I_IG: float = math.nan  # ω_B / ω_D [m/bit]
-    I_IC: float = math.nan  # ω_B / ω_J [features/bit]
-    I_IG_ci: tuple[float, float] = (math.nan, math.nan)
-    I_IC_ci: tuple[float, float] = (math.nan, math.nan)
-    n_bootstrap: int = 0
+    beta_ci: tuple[Interval | None, ...] = (None, None, None)  # 95 % percentile; None: not reported
+    I_IG: float = math.nan  # ω_B / ω_D [m/bit]; nan: undefined (ω_D ≤ 0)
+    I_IC: float = math.nan  # ω_B / ω_J [features/bit]; nan: undefined (ω_J ≤ 0)
+    I_IG_ci: Interval | None = None  # an upper end of inf: unbounded (flagged)
+    I_IC_ci: Interval | None = None
+    n_bootstrap: int = 0  # resamples made (0 when there were too few episodes)
     bootstrap: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)), repr=False)
+    n_reading_decisions: int = 0  # decisions that read ≥ 1 feature: what tells β_B from β_J
+    flags: tuple[Flag, ...] = ()
+
+    def unfit_for_params(self) -> tuple[Flag, ...]:
+        """The flags that keep these weights out of a parameter file (unidentified or of the wrong sign)."""
+        return tuple(f for f in self.flags if f.parameter in WEIGHTS and f.flag in UNFIT_FOR_PARAMS)
 
     def as_dict(self) -> dict[str, Any]:
         def num(x: float) -> float | None:
             return float(x) if math.isfinite(x) else None
 
+        def interval(ci: Interval | None) -> list[float | None] | None:
+            return None if ci is None else [num(ci[0]), num(ci[1])]  # a null end: unbounded (flagged)
+
         return {
             "n_episodes": self.n_episodes,
             "n_decisions": self.n_decisions,
+            "n_reading_decisions": self.n_reading_decisions,
             "n_candidates": self.n_candidates,
             **{w: num(b) for w, b in zip(WEIGHTS, self.beta, strict=True)},
-            **{f"{w}_ci95": [num(lo), num(hi)] for w, (lo, hi) in zip(WEIGHTS, self.beta_ci, strict=False)},
+            **{f"{w}_ci95": interval(ci) for w, ci in zip(WEIGHTS, self.beta_ci, strict=True)},
             "I_IG": num(self.I_IG),
-            "I_IG_ci95": [num(v) for v in self.I_IG_ci],
+            "I_IG_ci95": interval(self.I_IG_ci),
             "I_IC": num(self.I_IC),
-            "I_IC_ci95": [num(v) for v in self.I_IC_ci],
+            "I_IC_ci95": interval(self.I_IC_ci),
             "log_likelihood": self.log_likelihood,
             "log_likelihood_uniform": self.log_likelihood_null,
             "n_bootstrap": self.n_bootstrap,
+            "flags": flag_table(self.flags),
         }
 
 
@@ -335,6 +372,73 @@ def _interval(samples: np.ndarray) -> tuple[float, float]:
     return (float(lo), float(hi))
 
 
+def _reported(name: str, ci: Interval | None, flags: list[Flag]) -> Interval | None:
+    """The interval as reported: None (with a flag) when it says nothing — zero width, or both ends
+    unbounded; an unbounded upper end is kept and flagged."""
+    if ci is None:
+        return None
+    lo, hi = ci
+    if not math.isfinite(lo):
+        flags.append(
+            Flag(name, "undefined", "the ratio's denominator was <= 0 in over 97.5 % of the resamples")
+        )
+        return None
+    if hi - lo == 0:
+        flags.append(
+            Flag(name, "no-interval", f"every resample gave {lo:.4g}: an interval of zero width is not one")
+        )
+        return None
+    if not math.isfinite(hi):
+        flags.append(
+            Flag(
+                name,
+                "unbounded-interval",
+                "the ratio's denominator was <= 0 in over 2.5 % of the resamples: no upper end (null)",
+            )
+        )
+    return ci
+
+
+def _identification_flags(decisions: Sequence[Decision], beta: np.ndarray, n_reading: int) -> list[Flag]:
+    flags: list[Flag] = []
+    names = dict(zip(WEIGHTS, ("beta_B", "beta_D", "beta_J"), strict=True))
+    varying = [sum(bool(np.ptp(d.features[:, j]) > 0) for d in decisions) for j in range(3)]
+    for j, w in enumerate(WEIGHTS):
+        if varying[j] == 0:
+            flags.append(
+                Flag(
+                    w,
+                    "flat",
+                    f"{FEATURES[j]} is the same for every candidate of all {len(decisions)} decisions: "
+                    f"the likelihood does not depend on {names[w]}",
+                )
+            )
+    if n_reading < MIN_READING_DECISIONS:
+        why = (
+            f"{n_reading} of {len(decisions)} decisions read a feature (< {MIN_READING_DECISIONS}): "
+            "beta_B and beta_J are told apart only by how many features a visit reads, so the data fix "
+            "only the net value of the first feature, beta_B*v(1) - beta_J"
+        )
+        flagged = {f.parameter for f in flags}
+        flags += [Flag(w, "not-identified", why) for w in ("omega_B", "omega_J") if w not in flagged]
+        flags += [Flag(i, "not-identified", "a ratio of omega_B, which is not identified") for i in INDICES]
+    for j, w in enumerate(WEIGHTS):
+        if beta[j] < 0:
+            flags.append(
+                Flag(
+                    w,
+                    "wrong-sign",
+                    f"{names[w]} = {beta[j]:.3g} < 0: the model V = w_B B - w_D D - w_J J has every weight "
+                    ">= 0 (information is worth having, distance and money cost); the data do not fit it",
+                )
+            )
+    for index, j in (("I_IG", 1), ("I_IC", 2)):
+        if not beta[j] > 0:
+            why = f"its denominator {names[WEIGHTS[j]]} = {beta[j]:.3g} <= 0"
+            flags.append(Flag(index, "undefined", why))
+    return flags
+
+
 def fit_decisions(
     decisions: Sequence[Decision],
     *,
@@ -343,7 +447,8 @@ def fit_decisions(
     seed: int = 0,
     ridge: float = 1e-4,
 ) -> MoneyFit:
-    """β by maximum likelihood of the chosen candidates; CIs by resampling episodes with replacement."""
+    """β by maximum likelihood of the chosen candidates; CIs by resampling episodes with replacement,
+    from `MIN_BOOTSTRAP_EPISODES` episodes on; flags for what the data cannot tell (module docstring)."""
     if not decisions:
         raise ValueError(f"condition {condition!r}: no decision points to fit (no accepted test on a target)")
     if n_bootstrap < 0:
@@ -354,12 +459,35 @@ def fit_decisions(
     ll = _log_likelihood(beta, data, ones, derivatives=False)[0]
     sizes = np.diff(np.append(data.starts, len(data.features)))
     episodes, index = np.unique(data.episode, return_inverse=True)
+    n_reading = sum(d.n_read > 0 for d in decisions)
+    flags = _identification_flags(decisions, beta, n_reading)
+    undefined = {f.parameter for f in flags if f.flag == "undefined"}
+    quantities = (*WEIGHTS, *INDICES)
+    resamples = n_bootstrap if len(episodes) >= MIN_BOOTSTRAP_EPISODES else 0
+    if n_bootstrap == 0:
+        why = "no bootstrap asked for (0 resamples)"
+        flags += [Flag(q, "no-interval", why) for q in quantities if q not in undefined]
+    elif resamples == 0:
+        n = len(episodes)
+        why = (
+            "a bootstrap over 1 episode returns that episode: no interval"
+            if n == 1
+            else f"a bootstrap over {n} episodes, fewer than {MIN_BOOTSTRAP_EPISODES} independent units, "
+            f"draws one episode {n} times in {n ** (1 - n):.1%} of its resamples: no interval"
+        )
+        flags += [Flag(q, "no-interval", why) for q in quantities if q not in undefined]
     rng = np.random.default_rng(seed)
-    boot = np.zeros((n_bootstrap, 3))
-    for b in range(n_bootstrap):
+    boot = np.zeros((resamples, 3))
+    for b in range(resamples):
         counts = np.bincount(rng.integers(0, len(episodes), len(episodes)), minlength=len(episodes))
         boot[b] = _maximise(data, counts[index].astype(float), ridge, beta)
-    beta_ci = tuple(_interval(boot[:, j]) for j in range(3)) if n_bootstrap else ()
+    cis: dict[str, Interval | None] = dict.fromkeys(quantities)
+    if resamples:
+        for j, w in enumerate(WEIGHTS):
+            cis[w] = _reported(w, _interval(boot[:, j]), flags)
+        for name, j in (("I_IG", 1), ("I_IC", 2)):
+            if name not in undefined:
+                cis[name] = _reported(name, _interval(_ratio(boot[:, 0], boot[:, j])), flags)
     return MoneyFit(
         condition=condition,
         n_episodes=len(episodes),
@@ -368,13 +496,15 @@ def fit_decisions(
         beta=(float(beta[0]), float(beta[1]), float(beta[2])),
         log_likelihood=ll,
         log_likelihood_null=float(-np.log(sizes).sum()),
-        beta_ci=beta_ci,
+        beta_ci=tuple(cis[w] for w in WEIGHTS),
         I_IG=float(_ratio(beta[0], beta[1])),
         I_IC=float(_ratio(beta[0], beta[2])),
-        I_IG_ci=_interval(_ratio(boot[:, 0], boot[:, 1])) if n_bootstrap else (math.nan, math.nan),
-        I_IC_ci=_interval(_ratio(boot[:, 0], boot[:, 2])) if n_bootstrap else (math.nan, math.nan),
-        n_bootstrap=n_bootstrap,
+        I_IG_ci=cis["I_IG"],
+        I_IC_ci=cis["I_IC"],
+        n_bootstrap=resamples,
         bootstrap=boot,
+        n_reading_decisions=n_reading,
+        flags=tuple(flags),
     )
 
 

@@ -46,13 +46,19 @@ def test_fit_money_writes_a_params_file_the_strategy_loads_and_the_figures(logs,
     assert doc["params_condition"] == "money"
     assert set(doc["conditions"]) == {"money", "none"}
     money = doc["conditions"]["money"]
-    assert money["n_episodes"] == 2 and money["n_bootstrap"] == 20 and money["visits_left_out"] == 0
+    assert money["n_episodes"] == 2 and money["visits_left_out"] == 0
     assert money["I_IG"] == pytest.approx(money["omega_B"] / money["omega_D"])
-    lo, hi = money["omega_B_ci95"]
-    assert lo <= money["omega_B"] <= hi
+    # Two episodes are too few independent units for a bootstrap: no interval, and the flags say why.
+    assert money["n_bootstrap"] == 0 and money["omega_B_ci95"] is None and money["I_IC_ci95"] is None
+    assert {(f["parameter"], f["flag"]) for f in money["flags"]} == {
+        (q, "no-interval") for q in ("omega_B", "omega_D", "omega_J", "I_IG", "I_IC")
+    }
+    assert money["n_reading_decisions"] >= 20 and "params_refused" not in doc
     params = load_params("softmax-money", SoftmaxMoneyParams, out)
     assert params.omega_B == money["omega_B"] and params.temperature == 1.0
-    assert "money: 2 episodes" in capsys.readouterr().out
+    stdout = capsys.readouterr().out
+    assert "money: 2 episodes" in stdout and "beta_B=" in stdout and "(no interval)" in stdout
+    _same_flags_on_console(doc, stdout)
 
     with (figures / "money_fit.csv").open() as f:
         assert [r["condition"] for r in csv.DictReader(f)] == ["money", "none"]
@@ -75,6 +81,75 @@ def test_fit_money_writes_a_params_file_the_strategy_loads_and_the_figures(logs,
     )  # fmt: skip
     assert code == 0, capsys.readouterr().err
     assert (bench / "runs.csv").exists()
+
+
+def _same_flags_on_console(doc: dict, stdout: str) -> None:
+    lines = stdout.splitlines()
+    for c in doc["conditions"].values():
+        for f in c["flags"]:
+            assert any(f["parameter"] in ln and f["flag"] in ln and f["reason"] in ln for ln in lines), f
+
+
+def _write(path, condition, seed, omega, max_steps=None):
+    with JsonlWriter(path) as w:
+        agent = make_strategy("softmax-money", params=omega)
+        run_episode(Episode(load_scenario("human-study"), condition, seed, known_map=True), agent, log=w,
+                    max_steps=max_steps)  # fmt: skip
+    return path
+
+
+def test_one_episode_of_three_decisions_has_no_interval_and_no_params_without_force(tmp_path, capsys):
+    """The case that found it: one episode with 3 decisions printed 95 % intervals of zero width and
+    wrote its weights into the parameter file."""
+    log = _write(tmp_path / "short.jsonl", "money", 1, {"omega_B": 20.0}, max_steps=115)
+    out = tmp_path / "p.json"
+    assert main(["fit", "money", str(log), "--out", str(out), "--bootstrap", "50"]) == 0
+    captured = capsys.readouterr()
+    doc = json.loads(out.read_text())
+    c = doc["conditions"]["money"]
+    assert c["n_episodes"] == 1 and c["n_decisions"] == 3 and c["n_reading_decisions"] == 3
+    assert all(c[f"{q}_ci95"] is None for q in ("omega_B", "omega_D", "omega_J", "I_IG", "I_IC"))
+    flags = {(f["parameter"], f["flag"]) for f in c["flags"]}
+    assert {("omega_B", "not-identified"), ("omega_J", "not-identified"), ("omega_B", "no-interval")} <= flags
+    assert "strategy" not in doc and "params" not in doc
+    assert "omega_B not-identified: 3 of 3 decisions read a feature" in doc["params_refused"]
+    assert "no softmax-money params written" in captured.out and "--force" in captured.err
+    _same_flags_on_console(doc, captured.out)
+    with pytest.raises(
+        ValueError, match=r"p\.json: holds no parameters: condition 'money': no softmax-money"
+    ):
+        load_params("softmax-money", SoftmaxMoneyParams, out)
+
+
+def test_a_wrong_sign_weight_is_refused_without_force_and_written_with_a_note_with_it(tmp_path, capsys):
+    """The case that found it: β_J < 0 written into the parameter file as omega_J without a word, and I_IC
+    null in the JSON but "n/a [inf, inf]" on the console."""
+    log = _write(tmp_path / "eager.jsonl", "none", 3, {"omega_B": 25.0, "omega_J": -1.0})  # reads for fun
+    out, figures = tmp_path / "p.json", tmp_path / "fig"
+    argv = ["fit", "money", str(log), "--out", str(out), "--bootstrap", "0", "--figures", str(figures)]
+    assert main(argv) == 0
+    captured = capsys.readouterr()
+    doc = json.loads(out.read_text())
+    c = doc["conditions"]["none"]
+    assert c["omega_J"] < 0 and c["I_IC"] is None and c["I_IC_ci95"] is None
+    assert {("omega_J", "wrong-sign"), ("I_IC", "undefined")} <= {
+        (f["parameter"], f["flag"]) for f in c["flags"]
+    }
+    assert "params" not in doc and "omega_J wrong-sign" in doc["params_refused"]
+    assert "I_IC=n/a (no interval)" in captured.out and "[inf" not in captured.out
+    _same_flags_on_console(doc, captured.out)
+    per_condition = json.loads((figures / "softmax-money.none.json").read_text())
+    assert "params" not in per_condition and "omega_J wrong-sign" in per_condition["params_refused"]
+
+    assert main([*argv, "--force"]) == 0
+    captured = capsys.readouterr()
+    doc = json.loads(out.read_text())
+    assert doc["strategy"] == "softmax-money" and doc["params"]["omega_J"] == c["omega_J"]
+    assert doc["params_forced"].startswith("written with --force although omega_J wrong-sign: beta_J = ")
+    assert "written with --force" in captured.out and "params_forced" in captured.out
+    assert load_params("softmax-money", SoftmaxMoneyParams, out).omega_J < 0
+    per_condition = json.loads((figures / "softmax-money.none.json").read_text())
+    assert per_condition["params"]["omega_J"] < 0 and "omega_J wrong-sign" in per_condition["params_forced"]
 
 
 def test_fit_money_params_condition_must_be_in_the_logs(logs, tmp_path, capsys):

@@ -18,8 +18,16 @@ that is at once a `softmax-money` parameter file (`--params params.json` runs th
                               "visits_left_out"}, ...}}
 
 `visits_left_out` counts visits the model cannot read as a choice (censored at the end of an episode,
-or of a target never seen in a logged row before); a CI bound that is null is unbounded (the ratio's
-denominator was <= 0 in over 2.5 % of the resamples).
+or of a target never seen in a logged row before). Each condition has `n_reading_decisions` (decisions
+that read a feature: what tells β_B from β_J) and a `flags` table, [{parameter, flag, reason}], which the
+console prints too (`strategies.fit.money` says what each flag means): an interval that is null was not
+reported (fewer than 5 episodes, zero width, ...); a CI's upper end that is null is unbounded.
+
+The parameter file is refused when a weight of --params-condition is unidentified or has the wrong sign
+(flags not-identified, flat, wrong-sign): the document is then the report only, without "strategy" and
+"params" and with "params_refused" saying why, which `--params` names when given the file. `--force`
+writes the params anyway, with "params_forced" saying what they rest on. The per-condition files of
+--figures follow the same rule.
 With --figures: `money_fit.csv` (a row per condition), `decisions.csv` (a row per decision point),
 `indices.png` (I_IG and I_IC per condition with 95 % CIs: the paper's Fig. "MoneyPressureIRL"), and a
 plain parameter file `softmax-money.<condition>.json` per condition.
@@ -77,6 +85,12 @@ def add_fit_arguments(parser: argparse.ArgumentParser) -> None:
         help="the condition whose fit goes into the file's params (default: the only one, else one with "
         "'money' in its name, else the first in sorted order)",
     )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write the softmax-money params even when a weight is unidentified or of the wrong sign "
+        "(the file then says so under params_forced)",
+    )
 
 
 def _params_condition(names: list[str], wanted: str | None) -> str:
@@ -95,12 +109,36 @@ def _params_of(fit: Any, reach_m: float) -> Any:
     return SoftmaxMoneyParams(omega_B=b, omega_D=d, omega_J=j, temperature=1.0, reach_m=reach_m)
 
 
+def params_part(fit: Any, reach_m: float, force: bool) -> dict[str, Any]:
+    """The keys that make a document a `softmax-money` parameter file, or, when the fit's weights are not
+    fit for one (unidentified or of the wrong sign) and `force` is not given, the refusal that says why."""
+    from strategies.params import params_to_dict
+
+    problems = "; ".join(f"{f.parameter} {f.flag}: {f.reason}" for f in fit.unfit_for_params())
+    if problems and not force:
+        return {
+            "params_refused": f"condition {fit.condition!r}: no softmax-money parameters written, because "
+            f"{problems} (fit money --force writes them anyway)"
+        }
+    part: dict[str, Any] = {
+        "strategy": "softmax-money",
+        "params": params_to_dict(_params_of(fit, reach_m)),
+    }
+    if problems:
+        part["params_forced"] = f"written with --force although {problems}"
+    return part
+
+
 def run_fit(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from app.commands.fit.logs import load_episode_logs
-    from strategies.fit.money import CandidateModel, decisions_by_condition, fit_decisions
-    from strategies.params import params_to_dict, save_params
+    from strategies.fit.money import (
+        MIN_BOOTSTRAP_EPISODES,
+        CandidateModel,
+        decisions_by_condition,
+        fit_decisions,
+    )
 
     logs = load_episode_logs(args.logs)
     if not logs:
@@ -119,10 +157,8 @@ def run_fit(args: argparse.Namespace) -> int:
             by_condition[name], condition=name, n_bootstrap=args.bootstrap, seed=args.seed
         )
     chosen = _params_condition(sorted(fits), args.params_condition)
-    params = _params_of(fits[chosen], args.reach_m)
     document = {
-        "strategy": "softmax-money",
-        "params": params_to_dict(params),
+        **params_part(fits[chosen], args.reach_m, args.force),
         "schema": SCHEMA,
         "analysis": "money",
         "params_condition": chosen,
@@ -131,7 +167,12 @@ def run_fit(args: argparse.Namespace) -> int:
         "model": {
             "method": "MaxEnt IRL over candidate decisions (target, features to read): strategies.fit.money",
             "reach_m": args.reach_m,
-            "bootstrap": {"resamples": args.bootstrap, "unit": "episode", "seed": args.seed},
+            "bootstrap": {
+                "resamples": args.bootstrap,
+                "unit": "episode",
+                "min_units": MIN_BOOTSTRAP_EPISODES,
+                "seed": args.seed,
+            },
         },
         "conditions": {
             c: {**f.as_dict(), "visits_left_out": len(skipped.get(c, []))} for c, f in fits.items()
@@ -144,24 +185,55 @@ def run_fit(args: argparse.Namespace) -> int:
         _write_fit_tables(args.figures, fits, by_condition)
         _plot_indices(args.figures / "indices.png", fits)
         for c, f in fits.items():
-            save_params(
-                "softmax-money", _params_of(f, args.reach_m), args.figures / f"softmax-money.{c}.json"
-            )
-    for c, f in fits.items():
-        print(
-            f"{c}: {f.n_episodes} episodes, {f.n_decisions} decisions; beta_B={f.beta[0]:.3g}/bit "
-            f"beta_D={f.beta[1]:.3g}/m beta_J={f.beta[2]:.3g}/feature; I_IG={_fmt(f.I_IG, f.I_IG_ci)} m/bit, "
-            f"I_IC={_fmt(f.I_IC, f.I_IC_ci)} features/bit"
-        )
-    print(f"wrote {args.out} (params of {chosen!r})" + (f" and {args.figures}/" if args.figures else ""))
+            part = params_part(f, args.reach_m, args.force)
+            (args.figures / f"softmax-money.{c}.json").write_text(json.dumps(part, indent=1) + "\n")
+    print_document(document)
+    print(f"wrote {args.out}" + (f" and {args.figures}/" if args.figures else ""))
     return 0
 
 
-def _fmt(value: float, ci: tuple[float, float]) -> str:
-    def one(x: float) -> str:
-        return f"{x:.3g}" if math.isfinite(x) else ("inf" if x == math.inf else "n/a")
+QUANTITIES = (
+    ("omega_B", "beta_B", "/bit"),
+    ("omega_D", "beta_D", "/m"),
+    ("omega_J", "beta_J", "/feature"),
+    ("I_IG", "I_IG", " m/bit"),
+    ("I_IC", "I_IC", " features/bit"),
+)
 
-    return f"{one(value)} [{one(ci[0])}, {one(ci[1])}]"
+
+def print_document(document: dict) -> None:
+    """The console summary, read from the document written to --out (so the two cannot disagree): a null
+    value or interval prints as n/a or "no interval", and the flags table says why."""
+    import sys
+
+    from app.commands.fit.flags import print_flags
+
+    for c, d in document["conditions"].items():
+        values = "; ".join(
+            f"{label}={_fmt(d[key], d[f'{key}_ci95'], unit)}" for key, label, unit in QUANTITIES
+        )
+        print(
+            f"{c}: {d['n_episodes']} episodes, {d['n_decisions']} decisions "
+            f"({d['n_reading_decisions']} read a feature); {values}"
+        )
+        print_flags(d["flags"])
+    chosen = document["params_condition"]
+    if "params_refused" in document:
+        print(f"treasurehunt: warning: {document['params_refused']}", file=sys.stderr)
+        print(f"no softmax-money params written (condition {chosen!r}): see params_refused")
+    elif "params_forced" in document:
+        print(f"treasurehunt: warning: {document['params_forced']}", file=sys.stderr)
+        print(f"softmax-money params of {chosen!r} written with --force: see params_forced")
+    else:
+        print(f"softmax-money params of {chosen!r} written")
+
+
+def _fmt(value: float | None, ci: list | None, unit: str) -> str:
+    def one(x: float | None, missing: str) -> str:
+        return missing if x is None else f"{x:.3g}"
+
+    interval = "(no interval)" if ci is None else f"[{one(ci[0], 'unbounded')}, {one(ci[1], 'unbounded')}]"
+    return f"{one(value, 'n/a')}{'' if value is None else unit} {interval}"
 
 
 def _write_fit_tables(folder: Path, fits: dict, by_condition: dict) -> None:
@@ -196,6 +268,8 @@ def _write_fit_tables(folder: Path, fits: dict, by_condition: dict) -> None:
 
 def _cell(value: Any) -> Any:
     if isinstance(value, list):
+        if value and isinstance(value[0], dict):  # the flags table
+            return ";".join(f"{f['parameter']} {f['flag']}" for f in value)
         return ";".join("" if v is None else f"{v:.6g}" for v in value)
     return "" if value is None else value
 
@@ -223,7 +297,11 @@ def _plot_indices(path: Path, fits: dict) -> None:
         cis = [getattr(fits[n], f"{key}_ci") for n in names]
         shown = [v if math.isfinite(v) else 0.0 for v in values]
         ax.bar(names, shown, color="#4c72b0")
-        for i, (lo, hi) in enumerate(cis):  # the percentile interval need not straddle the estimate
+        for i, ci in enumerate(cis):  # the percentile interval need not straddle the estimate
+            if ci is None:
+                ax.annotate("no interval", (i, shown[i]), ha="center", va="bottom", fontsize=8)
+                continue
+            lo, hi = ci
             if math.isfinite(lo):
                 top = hi if math.isfinite(hi) else max(shown[i], lo) * 1.5 + 1.0
                 ax.plot([i, i], [lo, top], color="k", lw=1.5)
@@ -316,8 +394,7 @@ def run_recover(args: argparse.Namespace) -> int:
         logs = load_episode_logs([path])
         decisions = [d for n, log in enumerate(logs) for d in decisions_from_log(log, n)]
         fit = fit_decisions(decisions, condition=args.condition, n_bootstrap=0)
-        reading = sum(d.n_read > 0 for d in decisions)  # what tells ω_B from ω_J apart (see the docs)
-        agents.append((truth, fit, sum(len(log.steps) for log in logs), reading))
+        agents.append((truth, fit, sum(len(log.steps) for log in logs), fit.n_reading_decisions))
     true = np.array([_true_quantities(t) for t, _, _, _ in agents])
     recovered = np.array([[*f.beta, f.I_IG, f.I_IC] for _, f, _, _ in agents])
     names = ["beta_B", "beta_D", "beta_J", "I_IG", "I_IC"]
@@ -335,8 +412,9 @@ def run_recover(args: argparse.Namespace) -> int:
                 **{f"true_{n}": round(float(v), 6) for n, v in zip(names, true[i], strict=True)},
                 **{f"fit_{n}": round(float(v), 6) for n, v in zip(names, recovered[i], strict=True)},
                 "decisions": f.n_decisions,
-                "reading_decisions": reading,
+                "reading_decisions": reading,  # what tells β_B from β_J apart (strategies.fit.money)
                 "steps": steps,
+                "flags": ";".join(f"{g.parameter} {g.flag}" for g in f.flags if g.flag != "no-interval"),
             }
         )
     _write_csv(args.out / "agents.csv", rows)

@@ -13,6 +13,8 @@ from sim.log import MemoryLog, parse_rows
 from sim.runner import run_episode
 from sim.scenario import load_scenario
 from strategies.fit.money import (
+    MIN_BOOTSTRAP_EPISODES,
+    MIN_READING_DECISIONS,
     CandidateModel,
     Decision,
     _log_likelihood,
@@ -117,6 +119,89 @@ def test_fit_recovers_beta_from_many_synthetic_decisions():
     assert fit.I_IG_ci[0] < TRUE[0] / TRUE[1] < fit.I_IG_ci[1]
     assert fit.log_likelihood > fit.log_likelihood_null
     assert fit.n_episodes == 100 and fit.n_decisions == 3000
+    assert fit.flags == () and fit.n_reading_decisions == sum(d.n_read > 0 for d in decisions)
+
+
+def _flags(fit):
+    return {(f.parameter, f.flag) for f in fit.flags}
+
+
+def test_one_episode_of_three_decisions_gets_no_interval_and_flags(agent_logs):
+    """The case that found it: one episode with 3 decisions gave 95 % intervals of zero width
+    ([74.73, 74.73], [0, 0]) — resampling one episode returns that episode."""
+    log, _ = agent_logs[0]
+    decisions = decisions_from_log(log)[:3]
+    fit = fit_decisions(decisions, condition="money", n_bootstrap=50)
+    assert fit.n_episodes == 1 and fit.n_bootstrap == 0 and fit.bootstrap.shape == (0, 3)
+    assert fit.beta_ci == (None, None, None) and fit.I_IG_ci is None and fit.I_IC_ci is None
+    doc = fit.as_dict()
+    assert all(doc[f"{q}_ci95"] is None for q in ("omega_B", "omega_D", "omega_J", "I_IG", "I_IC"))
+    assert all(math.isfinite(b) for b in fit.beta)  # the estimate is kept; only the interval is not
+    no_interval = [f for f in fit.flags if f.flag == "no-interval"]
+    assert {f.parameter for f in no_interval} == {"omega_B", "omega_D", "omega_J", "I_IC"}
+    assert "a bootstrap over 1 episode returns that episode" in no_interval[0].reason
+    assert fit.beta[1] < 0 and {("omega_D", "wrong-sign"), ("I_IG", "undefined")} <= _flags(fit)
+    assert fit.n_reading_decisions == 3 < MIN_READING_DECISIONS
+    assert {("omega_B", "not-identified"), ("omega_J", "not-identified")} <= _flags(fit)
+    assert "3 of 3 decisions read a feature" in next(
+        f.reason for f in fit.flags if f.flag == "not-identified"
+    )
+    assert {f.parameter for f in fit.unfit_for_params()} == {"omega_B", "omega_D", "omega_J"}
+    assert doc["flags"] == [f.as_dict() for f in fit.flags]
+
+
+def test_intervals_from_five_episodes_on():
+    decisions = _synthetic(TRUE, 150, np.random.default_rng(3))  # 30 a episode: 5 episodes
+    fewer = [d for d in decisions if d.episode < MIN_BOOTSTRAP_EPISODES - 1]
+    assert fit_decisions(fewer, n_bootstrap=20).beta_ci == (None, None, None)
+    fit = fit_decisions(decisions, n_bootstrap=20)
+    assert fit.n_episodes == MIN_BOOTSTRAP_EPISODES and fit.n_bootstrap == 20
+    assert all(ci is not None and ci[1] > ci[0] for ci in fit.beta_ci)
+    assert not any(f.flag == "no-interval" for f in fit.flags)
+
+
+def test_beta_B_and_beta_J_are_not_identified_below_the_reading_threshold():
+    decisions = _synthetic(TRUE, 600, np.random.default_rng(4))
+    reading = [d for d in decisions if d.n_read > 0]
+    others = [d for d in decisions if d.n_read == 0]
+    assert len(reading) > MIN_READING_DECISIONS and others
+    below = fit_decisions(others + reading[: MIN_READING_DECISIONS - 1], n_bootstrap=0)
+    at = fit_decisions(others + reading[:MIN_READING_DECISIONS], n_bootstrap=0)
+    assert below.n_reading_decisions == MIN_READING_DECISIONS - 1
+    assert {
+        ("omega_B", "not-identified"),
+        ("omega_J", "not-identified"),
+        ("I_IC", "not-identified"),
+    } <= _flags(below)
+    assert not any(f.flag == "not-identified" for f in at.flags)
+
+
+def test_a_weight_whose_feature_never_varies_is_flat():
+    """All targets within reach: every candidate's ΔD is 0, and the likelihood does not depend on β_D."""
+    rng = np.random.default_rng(6)
+    info = np.array([0.0, 0.19, 0.31, 0.32])
+    decisions = []
+    for i in range(40):
+        targets = [(f"t{j}", 0.1 * j, 0.0, 0) for j in range(3)]
+        choices, f = candidates((0.0, 0.0), targets, None, info)
+        c = int(rng.choice(len(choices), p=choice_probabilities(f, TRUE)))
+        decisions.append(Decision(i // 8, i, choices[c][0], choices[c][1], tuple(choices), f, c))
+    fit = fit_decisions(decisions, n_bootstrap=0)
+    assert ("omega_D", "flat") in _flags(fit) and ("omega_B", "flat") not in _flags(fit)
+    assert "omega_D" in {f.parameter for f in fit.unfit_for_params()}
+
+
+def test_a_negative_weight_is_flagged_wrong_sign_and_its_ratio_undefined():
+    """The case that found it: β_J = −0.94 against a true +0.68 was written into the parameter file as
+    omega_J without a word, and I_IC was null in the JSON but "n/a [inf, inf]" on the console."""
+    decisions = _synthetic((20.0, 0.5, -1.5), 300, np.random.default_rng(7))  # paying to read is a gain
+    fit = fit_decisions(decisions, n_bootstrap=20, seed=1)
+    assert fit.beta[2] < 0
+    assert {("omega_J", "wrong-sign"), ("I_IC", "undefined")} <= _flags(fit)
+    assert "omega_J" in {f.parameter for f in fit.unfit_for_params()}
+    doc = fit.as_dict()
+    assert doc["I_IC"] is None and doc["I_IC_ci95"] is None  # undefined: no value, no interval
+    assert doc["omega_J_ci95"] is not None and doc["I_IG_ci95"] is not None
 
 
 def test_fit_scale_is_beta_so_omega_and_temperature_together_are_not_identified():
@@ -127,7 +212,7 @@ def test_fit_scale_is_beta_so_omega_and_temperature_together_are_not_identified(
     assert a.beta == b.beta
     fa = fit_decisions(_synthetic(a.beta, 500, rng_a), n_bootstrap=0)
     fb = fit_decisions(_synthetic(b.beta, 500, rng_b), n_bootstrap=0)
-    assert fa.beta == fb.beta and fa.beta_ci == ()
+    assert fa.beta == fb.beta and fa.beta_ci == (None, None, None)
 
 
 def test_the_fit_reads_back_exactly_the_decisions_the_agent_made(agent_logs):
