@@ -215,6 +215,8 @@ def test_recover_money_writes_tables_and_figure(tmp_path, capsys):
     with (out / "agents.csv").open() as f:
         agents = list(csv.DictReader(f))
     assert len(agents) == 3 and all(int(a["decisions"]) > 0 for a in agents)
+    for a in agents:  # an agent that read a feature fewer than 20 times is marked as such
+        assert ("omega_J not-identified" in a["flags"]) == (int(a["reading_decisions"]) < 20)
     for a in agents:
         assert float(a["true_beta_B"]) == pytest.approx(
             float(a["true_omega_B"]) / float(a["true_temperature"]), rel=1e-5
