@@ -93,8 +93,10 @@ def test_a_scripted_participant_gets_not_tested_and_the_same_flags_on_console_an
         for seed, steps in ((1, 300), (2, 4)):  # the second is too short for the common sample
             agent = make_strategy("script", params={"max_turn_frac": 0.0})
             run_episode(Episode(scenario, "money", seed), agent, log=w, max_steps=steps)
-    out = tmp_path / "lag.json"
-    assert main(["fit", "lag", str(path), "--out", str(out), "--max-lag", "3"]) == 0, capsys.readouterr().err
+    out, params = tmp_path / "lag.json", tmp_path / "params"
+    argv = ["fit", "lag", str(path), "--out", str(out), "--max-lag", "3", "--params-dir", str(params)]
+    assert main(argv) == 0, capsys.readouterr().err
+    assert not list(params.glob("*.json"))  # no lag, no `lagged` parameter file
     c = json.loads(out.read_text())["conditions"]["money"]
     assert c["episodes"] == 1 and c["episodes_without_rows"] == 1 and c["rows"] == 300 - 4
     assert c["selected_lag"] is None and c["selection"] == "not-tested"
@@ -108,6 +110,7 @@ def test_a_scripted_participant_gets_not_tested_and_the_same_flags_on_console_an
     stdout = capsys.readouterr().out
     assert "money: 1 episodes (1 without rows left out), 296 rows, 0 of 3 tests tested" in stdout
     assert "selected lag none (not tested)" in stdout and "Holm-Bonferroni" in stdout
+    assert "money: no lagged parameters (selected lag not tested)" in stdout
     for f in c["flags"]:  # every flag of the file is a row of the console's table
         assert any(
             f["parameter"] in line and f["flag"] in line and f["reason"] in line
