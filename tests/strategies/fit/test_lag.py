@@ -172,10 +172,10 @@ def test_holm_matches_statsmodels_and_skips_the_untested():
 def test_a_zero_df_test_is_not_tested_never_a_selected_lag():
     """The case that found it: a study export's `fit lag` printed "selected lag 1" from a test with G = 0,
     df = 0, p = 1, and "last significant lag 11" from p = 0.046 among ten uncorrected tests."""
-    issue = _tests(None, *[0.3] * 8, 0.046)
-    assert sequential_stop(issue, 0.05) == (1, "not-tested")
-    assert select_lag(issue, 0.05) is None
-    assert last_significant_lag(issue, 0.05) == 1  # 0.046 × 9 tested: not rejected
+    found = _tests(None, *[0.3] * 8, 0.046)
+    assert sequential_stop(found, 0.05) == (1, "not-tested")
+    assert select_lag(found, 0.05) is None
+    assert last_significant_lag(found, 0.05) == 1  # 0.046 × 9 tested: not rejected
     assert last_significant_lag(_tests(None, None), 0.05) is None  # nothing tested: nothing to read
 
     # Coded data whose decision never varies within a window: every test has 0 df.
