@@ -53,6 +53,8 @@ What little data cannot tell (`MoneyFit.flags`, `strategies.fit.flags.Flag`; lis
 - *flat*: a weight whose feature is the same for every candidate of every decision has a flat likelihood.
 - *wrong-sign*: a β < 0 contradicts the model (information is worth having, distance and money cost);
   a ratio whose denominator is ≤ 0 is *undefined*, null with its interval.
+- *unstable*: without a bootstrap, a ratio whose denominator is within 1.96 model-based standard errors
+  (the log-likelihood's curvature) of 0 — its value can be any size (β_J = 0.07 ± 0.2 gives I_IC ≈ 380).
 """
 
 from __future__ import annotations
@@ -439,6 +441,29 @@ def _identification_flags(decisions: Sequence[Decision], beta: np.ndarray, n_rea
     return flags
 
 
+def _denominator_flags(beta: np.ndarray, hessian: np.ndarray, undefined: set[str]) -> list[Flag]:
+    """`unstable` for a ratio whose denominator is within 1.96 model-based standard errors of 0 (from the
+    unpenalised log-likelihood's curvature, decisions taken as independent given their states): its
+    upper end is then unbounded, as a bootstrap would show, and the point value can be any size."""
+    try:
+        cov = np.linalg.inv(-hessian)
+    except np.linalg.LinAlgError:
+        cov = np.full((3, 3), np.inf)
+    flags = []
+    for name, j, label in (("I_IG", 1, "beta_D"), ("I_IC", 2, "beta_J")):
+        se = math.sqrt(cov[j, j]) if np.isfinite(cov[j, j]) and cov[j, j] > 0 else math.inf
+        if name not in undefined and beta[j] - 1.96 * se <= 0:
+            flags.append(
+                Flag(
+                    name,
+                    "unstable",
+                    f"its denominator {label} = {beta[j]:.3g} is within 1.96 standard errors "
+                    f"(se {se:.3g}, from the likelihood's curvature) of 0: the ratio is unbounded above",
+                )
+            )
+    return flags
+
+
 def fit_decisions(
     decisions: Sequence[Decision],
     *,
@@ -488,6 +513,8 @@ def fit_decisions(
         for name, j in (("I_IG", 1), ("I_IC", 2)):
             if name not in undefined:
                 cis[name] = _reported(name, _interval(_ratio(boot[:, 0], boot[:, j])), flags)
+    else:  # no bootstrap to show a ratio's denominator near 0: the model's own curvature does
+        flags += _denominator_flags(beta, _log_likelihood(beta, data, ones)[2], undefined)
     return MoneyFit(
         condition=condition,
         n_episodes=len(episodes),

@@ -160,6 +160,19 @@ def test_intervals_from_five_episodes_on():
     assert not any(f.flag == "no-interval" for f in fit.flags)
 
 
+def test_without_a_bootstrap_a_ratio_over_a_denominator_near_zero_is_unstable():
+    """The case that found it: fitted from 3 episodes, β_J = 0.068 against a true 1.10 made I_IC 383
+    against 31.6, with no interval to show it."""
+    near_zero = _synthetic((20.0, 0.5, 0.3), 60, np.random.default_rng(10))  # 2 episodes: no bootstrap
+    fit = fit_decisions(near_zero, n_bootstrap=50)
+    assert fit.n_bootstrap == 0 and 0 < fit.beta[2] < 0.3 and ("I_IC", "unstable") in _flags(fit)
+    assert ("I_IG", "unstable") not in _flags(fit)
+    reason = next(f.reason for f in fit.flags if f.flag == "unstable")
+    assert reason.startswith(f"its denominator beta_J = {fit.beta[2]:.3g} is within 1.96 standard errors")
+    clear = fit_decisions(_synthetic(TRUE, 600, np.random.default_rng(9)), n_bootstrap=0)
+    assert not any(f.flag == "unstable" for f in clear.flags)
+
+
 def test_beta_B_and_beta_J_are_not_identified_below_the_reading_threshold():
     decisions = _synthetic(TRUE, 600, np.random.default_rng(4))
     reading = [d for d in decisions if d.n_read > 0]
