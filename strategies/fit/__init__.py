@@ -7,6 +7,7 @@
 - `strategies.fit.money`: maximum-entropy IRL of the weights ω_B, ω_D, ω_J under money pressure.
 - `strategies.fit.fog`: AdaptiveSwitch's and ForwardExplore's parameters by maximum likelihood under fog.
 - `strategies.fit.lag`: observation-lag model tests (lag m+1 against m).
+- `strategies.fit.flags`: `Flag(parameter, flag, reason)`, the rows of a fit's flags table (money, lag).
 
 Modules take parsed logs (`sim.log.EpisodeLog`, `sim.passive_log.PassiveLog`) and return frozen results;
 reading and writing files is `app.commands.fit.<analysis>`'s job.
