@@ -23,6 +23,7 @@ never reach a participant. Rows are plain JSON values, so a store can take them 
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,7 @@ from typing import IO, Any
 import sim
 from sim.episode import Episode, StepResult
 from sim.interface import Classify, Observe
+from sim.world import Scenario
 
 SCHEMA = "treasurehunt.log/1"
 
@@ -81,6 +83,37 @@ def header_row(
         ],
         "model": model.to_spec(),
     }
+
+
+def logged_scenario(scenario: Scenario, header: Mapping[str, Any]) -> Scenario:
+    """`scenario` as the logged episode ran on it, for replaying the log: from the header's `start_pose`
+    (a study's hunt draws it from a start region its scenario file lacks, so the seed alone does not give
+    it back; a log without one keeps the scenario's start) and under the logged horizon and budget (a
+    study trial sets its own: a 30 s hunt on a 600 s scenario). The content hash stays the scenario's."""
+    import dataclasses
+
+    from sim.conditions import Condition
+
+    start = header.get("start_pose")
+    if start is not None:
+        pose = tuple(float(v) for v in start)
+        if len(pose) != 3 or not all(math.isfinite(v) for v in pose):
+            raise ValueError(f"the log header's start_pose {start!r} is not [x_m, y_m, theta_rad]")
+        if pose != tuple(scenario.start_pose) or scenario.start_region is not None:
+            scenario = dataclasses.replace(scenario, start_pose=pose, start_region=None)
+    condition = header.get("condition") or {}
+    if "name" not in condition:
+        return scenario
+    resolved = Condition.parse(condition["name"]).resolve(scenario)
+    limits = scenario.limits
+    horizon_s = condition.get("horizon_s")
+    if horizon_s is not None and horizon_s != resolved.horizon_s:
+        field_name = "time_pressure_horizon_s" if condition.get("time") else "horizon_s"
+        limits = dataclasses.replace(limits, **{field_name: float(horizon_s)})
+    budget = condition.get("budget")
+    if condition.get("money") and budget is not None and budget != resolved.budget:
+        limits = dataclasses.replace(limits, budget=int(budget))
+    return scenario if limits is scenario.limits else dataclasses.replace(scenario, limits=limits)
 
 
 def step_row(result: StepResult) -> dict[str, Any]:

@@ -85,6 +85,18 @@ def handle(args: argparse.Namespace) -> int:
         played = len(source.steps)
         max_steps = played if max_steps is None else min(max_steps, played)
     scenario = load_scenario(args.scenario)
+    if source is not None and source.header.get("scenario", {}).get("content_hash") == scenario.content_hash:
+        from sim.log import logged_scenario
+
+        # from the logged start (a study hunt's is drawn from a region its scenario file lacks), and under
+        # the logged horizon and budget when the condition is the logged one
+        same = source.header.get("condition", {}).get("name") == args.condition
+        try:
+            scenario = logged_scenario(
+                scenario, source.header if same else {"start_pose": source.header.get("start_pose")}
+            )
+        except ValueError as exc:
+            raise ValueError(f"--replay {args.replay}: {exc}") from None
     episode = Episode(scenario, args.condition, seed, known_map=args.known_map)
     if source is not None:
         from strategies.base import ReplayStrategy

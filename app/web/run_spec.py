@@ -13,7 +13,6 @@ Nothing a browser names is opened as a server path.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, Literal
 
 from fastapi import HTTPException
@@ -22,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from app.live.watch import LaneSpec, RunSpec
 from app.store import Store
 from app.web.uploads import Uploads
+from sim.log import logged_scenario
 from sim.world import Scenario
 
 
@@ -132,33 +132,14 @@ def replay_lanes(
             f"session {session_id!r} was run on a different version of {first['scenario']['id']!r} "
             "(content hash differs); it cannot be replayed on this one",
         )
-    start = first.get("start_pose")
-    if scenario.start_region is None and start and tuple(start) != tuple(scenario.start_pose):
-        # a start drawn from a region the scenario file lacks (a study's): replay and robots start there
-        scenario = dataclasses.replace(scenario, start_pose=tuple(float(v) for v in start))
-    scenario = with_logged_limits(scenario, first["condition"])
+    # from the logged start (a study's hunt draws it from a region the scenario file lacks) and under the
+    # logged horizon and budget: the replay and the robots beside it run as the participant did
+    scenario = logged_scenario(scenario, first)
     lanes = [LaneSpec("replay", replay=lg, label=f"{lg.header['agent']['name']} (replay)") for lg in logs]
     extra = {"replay_of": session_id}
     if meta.get("scenario_json"):
         extra |= {"scenario_json": meta["scenario_json"], "scenario_file": meta.get("scenario_file")}
     return scenario, scenario.id, first["condition"]["name"], int(first["seed"]), lanes, extra
-
-
-def with_logged_limits(scenario: Scenario, condition: dict[str, Any]) -> Scenario:
-    """The scenario with the horizon (and budget) the logged episode ran under: a study trial sets its
-    own (a 30 s hunt on a 600 s scenario), and the robots beside its replay must run under the same."""
-    from sim.conditions import Condition
-
-    resolved = Condition.parse(condition["name"]).resolve(scenario)
-    limits = scenario.limits
-    horizon_s = condition.get("horizon_s")
-    if horizon_s is not None and horizon_s != resolved.horizon_s:
-        field = "time_pressure_horizon_s" if condition.get("time") else "horizon_s"
-        limits = dataclasses.replace(limits, **{field: float(horizon_s)})
-    budget = condition.get("budget")
-    if condition.get("money") and budget is not None and budget != resolved.budget:
-        limits = dataclasses.replace(limits, budget=int(budget))
-    return scenario if limits is scenario.limits else dataclasses.replace(scenario, limits=limits)
 
 
 def build_spec(body: RunIn, *, max_lanes: int, uploads: Uploads, store: Store, experimenter: bool) -> RunSpec:

@@ -60,7 +60,7 @@ from scipy.optimize import minimize, minimize_scalar
 
 from sim.episode import Episode
 from sim.interface import Action, Classify, Observation, Observe, TaskInfo
-from sim.log import EpisodeLog
+from sim.log import EpisodeLog, logged_scenario
 from sim.world import Scenario
 from strategies.adaptive import AdaptiveSwitch, AdaptiveSwitchParams, next_probabilities
 from strategies.exploration import (
@@ -120,7 +120,8 @@ def _logged_action(row: dict) -> Action:
 
 
 def replay_episode(log: EpisodeLog, scenario: Scenario, source: str = "<log>") -> ReplayedEpisode:
-    """Replay the logged actions on the logged scenario, condition and seed; collect the observations.
+    """Replay the logged actions on the logged scenario, condition and seed, from the logged start pose
+    (`sim.log.logged_scenario`); collect the observations.
 
     ValueError when the scenario is not the logged one (content hash), the log has no steps, or a replayed
     pose departs from the logged one (the log was written by another version of the world)."""
@@ -132,6 +133,10 @@ def replay_episode(log: EpisodeLog, scenario: Scenario, source: str = "<log>") -
         )
     if not log.steps:
         raise ValueError(f"{source}: the episode has no steps: nothing to fit")
+    try:  # from the logged start (a study hunt's is drawn), under the logged horizon and budget
+        scenario = logged_scenario(scenario, header)
+    except ValueError as exc:
+        raise ValueError(f"{source}: {exc}") from None
     episode = Episode(scenario, header["condition"]["name"], header["seed"], known_map=header["known_map"])
     obs = episode.reset()
     observations, classes, tests, modes = [], [], [], []

@@ -95,3 +95,33 @@ def test_run_refuses_replay_with_another_strategy(full_log):
         f"treasurehunt: error: --replay {full_log} is for --strategy replay, not --strategy 'script'\n"
     )
     assert proc.stdout == ""
+
+
+def test_a_study_hunt_replays_from_its_drawn_start_and_under_its_horizon(tmp_path, capsys):
+    import dataclasses
+
+    from sim.episode import Episode
+    from sim.log import JsonlWriter
+    from sim.runner import run_episode
+    from sim.scenario import load_scenario, with_random_start
+    from strategies.registry import make_strategy
+
+    # as app.live.participants.Hunt builds a study hunt: the protocol's start region, the trial's horizon
+    shipped = load_scenario("human-study")
+    hunt = dataclasses.replace(
+        shipped,
+        start_region=with_random_start(shipped).start_region,
+        limits=dataclasses.replace(shipped.limits, horizon_s=2.0),
+    )
+    logged = tmp_path / "hunt.jsonl"
+    with JsonlWriter(logged) as writer:
+        run_episode(Episode(hunt, "fog", 5), make_strategy("script"), log=writer)
+    again = tmp_path / "again.jsonl"
+    argv = ["run", "--scenario", "human-study", "--condition", "fog", "--strategy", "replay"]
+    capsys.readouterr()
+    assert main([*argv, "--replay", str(logged), "--log", str(again)]) == 0, capsys.readouterr().err
+    original, replayed = read_log(logged), read_log(again)
+    assert original.header["start_pose"] != list(shipped.start_pose)
+    assert replayed.header["start_pose"] == original.header["start_pose"]
+    assert [r["pose"] for r in replayed.steps] == [r["pose"] for r in original.steps]
+    assert replayed.end["reason"] == "time_up" and len(replayed.steps) == 20

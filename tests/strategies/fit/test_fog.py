@@ -13,7 +13,7 @@ from sim.episode import Episode
 from sim.interface import Action
 from sim.log import MemoryLog, parse_rows
 from sim.runner import run_episode
-from sim.scenario import load_scenario
+from sim.scenario import load_scenario, with_random_start
 from strategies.adaptive import AdaptiveSwitch, AdaptiveSwitchParams
 from strategies.exploration import (
     FORWARD,
@@ -210,3 +210,30 @@ def test_replay_refuses_another_scenario_and_an_episode_without_steps():
         fog.replay_episode(moved, load_scenario("matlab-1"), "x.jsonl")
     with pytest.raises(ValueError, match="no episodes"):
         fog.fit_adaptive([])
+
+
+def test_replay_starts_from_the_logged_start_pose_and_horizon_of_a_study_hunt():
+    # a study hunt: the protocol's start region on the shipped scenario (its content hash unchanged) and
+    # the trial's own horizon, as app.live.participants.Hunt builds it
+    shipped = load_scenario("human-study")
+    hunt = dataclasses.replace(
+        shipped,
+        start_region=with_random_start(shipped).start_region,
+        limits=dataclasses.replace(shipped.limits, horizon_s=3.0),
+    )
+    memory = MemoryLog()
+    run_episode(Episode(hunt, "fog", 7), AdaptiveSwitch(), log=memory)
+    log = parse_rows(memory.rows)
+    assert log.header["start_pose"] != list(shipped.start_pose) and len(log.steps) == 30
+    replayed = fog.replay_episode(log, shipped, "hunt.jsonl")
+    assert len(replayed.observations) == 30 and replayed.task.horizon_s == 3.0
+    # an older log, without a start pose, replays from the scenario's start
+    memory = MemoryLog()
+    run_episode(Episode(shipped, "fog", 7), AdaptiveSwitch(), log=memory, max_steps=10)
+    old = parse_rows(memory.rows)
+    old = dataclasses.replace(old, header={k: v for k, v in old.header.items() if k != "start_pose"})
+    assert len(fog.replay_episode(old, shipped, "old.jsonl").observations) == 10
+    # and a drawn start the replay ignored would not come back
+    wrong = dataclasses.replace(log, header={**log.header, "start_pose": list(shipped.start_pose)})
+    with pytest.raises(ValueError, match="does not replay"):
+        fog.replay_episode(wrong, shipped, "hunt.jsonl")
