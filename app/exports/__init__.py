@@ -9,6 +9,8 @@ store knows nothing of them.
 |         | dataset, one JSON Lines log per episode and per passive session, and a manifest |
 | `psychds` | the study export's Psych-DS dataset: data files, their columns, `dataset_description.json` |
 | `jsonl` | the study export's episode and passive logs |
+| `study_logs` | (writes nothing) a study's included participants' episode and passive logs, labelled by |
+|              | participant, group and condition, from the store or an export folder: what a fit reads |
 
 A session's own log as JSON Lines, byte for byte as stored or imported, is the store's
 (`Store.export_jsonl`), and so is a session's passive log (`Store.passive_log`).

@@ -76,6 +76,7 @@ from app.exports.psychds import (
     passive_cells,
     write_description,
 )
+from app.exports.study_logs import session_group, study_people, study_sessions
 from app.exports.tables import cell, export_csv, step_cells
 from app.store import Store
 from app.store.models import utcnow
@@ -172,19 +173,6 @@ def export_study(
     )
 
 
-def _all_sessions(store: Store, study_id: str) -> list[SessionSummary]:
-    page, offset, sessions = 500, 0, []
-    while True:
-        batch = store.list_sessions(study_id=study_id, limit=page, offset=offset)
-        sessions.extend(batch)
-        if len(batch) < page:
-            break
-        offset += page
-    # a session created while paging shifts the pages: the same session may come twice
-    unique = {s.id: s for s in reversed(sessions)}
-    return list(unique.values())  # oldest first, as the CSV tables order them
-
-
 class _Export:
     def __init__(self, store: Store, study: Study, root: Path, *, include_pilot: bool = False) -> None:
         self.store, self.study, self.root = store, study, root
@@ -195,20 +183,21 @@ class _Export:
             for v in (p.external_pid, *(p.recruitment or {}).values())
             if isinstance(v, str) and v
         ]
-        self.n_deleted = sum(1 for p in everyone if p.deleted)
-        self.participants = [p for p in everyone if not p.deleted and (include_pilot or not p.pilot)]
+        people = study_people(everyone, include_pilot=include_pilot)  # the same as a fit's study:ID
+        self.n_deleted = people.n_deleted
+        self.participants = list(people.listed)
         pilots = {p.id for p in everyone if p.pilot and not p.deleted and not include_pilot}
-        self.pilots_left_out = len(pilots)
-        self.excluded = {p.id: p for p in self.participants if p.excluded}
+        self.pilots_left_out = people.n_pilots_left_out
+        self.excluded = {p.id: p for p in people.excluded}
         left_out = pilots | set(self.excluded)
-        self.sessions = [s for s in _all_sessions(store, study.id) if s.participant_id not in left_out]
+        self.sessions = [s for s in study_sessions(store, study.id) if s.participant_id not in left_out]
         kept = {p.id for p in self.participants} - left_out
         self.events = [e for e in store.participant_events(study_id=study.id) if e.participant_id in kept]
         self.warnings: list[str] = []
         self.files: dict[str, dict[str, Any]] = {}  # relative path -> what the manifest says of it, in order
         by_id = {p.id: p for p in self.participants}
         self.subject_sessions = [s for s in self.sessions if s.participant_id in by_id]
-        self.group = {s.id: _group(s, by_id[s.participant_id]) for s in self.subject_sessions}
+        self.group = {s.id: session_group(s, by_id[s.participant_id]) for s in self.subject_sessions}
         self.labels = {
             "study": KeywordLabels(),
             "subject": KeywordLabels(),
@@ -446,11 +435,6 @@ def _event_summary(events: Sequence[Any]) -> dict[str, dict[str, Any]]:
         elif e.kind == "fullscreen" and e.data.get("state") == "exit":
             mine["fullscreen_exits"] = mine.get("fullscreen_exits", 0) + 1
     return out
-
-
-def _group(session: SessionSummary, participant: Participant) -> str | None:
-    group = session.meta.get("group", participant.group)
-    return None if group is None else str(group)
 
 
 def _iso(value: datetime | None) -> str | None:
