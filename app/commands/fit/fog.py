@@ -117,42 +117,36 @@ def _resolve(header: dict, given: dict, source: str):
     raise ValueError(f"{source}: scenario {sid!r} is not shipped; give its file with --scenario FILE")
 
 
-def replay_logs(paths: list[Path], scenario_files: list[str], progress=None) -> list:
-    """Every episode of `paths`, replayed (`strategies.fit.fog.ReplayedEpisode`), with clear errors."""
-    from app.commands.fit.logs import load_episode_logs
+def _not_fog(log) -> str | None:
+    condition = log.header.get("condition", {})
+    return None if condition.get("fog") else f"not under fog ({condition.get('name')})"
+
+
+def replay_logs(found, scenario_files: list[str], progress=None) -> list:
+    """Every used episode of `found` (`app.commands.fit.logs.FitEpisodes`) replayed
+    (`strategies.fit.fog.ReplayedEpisode`), with clear errors."""
     from strategies.fit.fog import replay_episode
 
     given = _scenarios(scenario_files)
     replayed = []
-    for path in paths:
-        logs = load_episode_logs([path])
-        for i, log in enumerate(logs):
-            source = f"{path}" if len(logs) == 1 else f"{path} (episode {i + 1})"
-            condition = log.header.get("condition", {})
-            if not condition.get("fog"):
-                raise ValueError(
-                    f"{source}: an episode under {condition.get('name')!r}; this analysis fits episodes "
-                    "under fog"
-                )
-            if not log.steps:
-                raise ValueError(f"{source}: the episode has no steps: nothing to fit")
-            replayed.append(replay_episode(log, _resolve(log.header, given, source), source))
-            if progress is not None:
-                progress(1)
-    if not replayed:
-        raise ValueError("no episodes in the given logs")
+    for one in found.used:
+        replayed.append(replay_episode(one.log, _resolve(one.log.header, given, one.source), one.source))
+        if progress is not None:
+            progress(1)
     return replayed
 
 
 def run_fit(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from app.commands.fit.logs import CONSOLE_PARTICIPANTS, load_fit_episodes
     from strategies.fit.fog import bic, fit_adaptive, fit_forward
     from strategies.params import save_params
 
     out = Path(args.out)
+    found = load_fit_episodes(list(args.logs), getattr(args, "labels", None), reject=_not_fog)
     with tqdm(desc="replaying episodes", unit="episode", file=sys.stderr, leave=False, disable=None) as bar:
-        episodes = replay_logs(list(args.logs), args.scenario, bar.update)
+        episodes = replay_logs(found, args.scenario, bar.update)
     started = time.perf_counter()
     with tqdm(total=None, desc="fitting AdaptiveSwitch", file=sys.stderr, disable=None) as bar:
         adaptive = fit_adaptive(episodes, k_grid=args.k_grid, lapse=args.lapse, progress=bar.update)
@@ -164,13 +158,15 @@ def run_fit(args: argparse.Namespace) -> int:
     report_path = out.with_name(out.stem + ".report.json")
     save_params("adaptive-switch", adaptive.params, out)
     save_params("forward-explore", forward.params, forward_path)
-    report = _report(episodes, adaptive, forward, args, fit_s)
+    report = _report(episodes, adaptive, forward, args, fit_s, found)
     report_path.write_text(json.dumps(report, indent=1) + "\n")
     if args.figures is not None:
         _figures(Path(args.figures), report)
     b_as = bic(adaptive.loglik, adaptive.n_free, adaptive.n_steps)
     b_fe = bic(forward.loglik, forward.n_free, forward.n_steps)
     p = adaptive.params
+    skipped = found.skipped_line()
+    print(f"{len(episodes)} episodes fitted" + (f"; {skipped}" if skipped else ""))
     print(
         f"AdaptiveSwitch: K={p.K} b2/(b2+b3)={adaptive.b_ratio:.3f} gamma={p.gamma:.3f} beta={p.beta:.3f} "
         f"lapse={adaptive.lapse:.4f} logL={adaptive.loglik:.1f} BIC={b_as:.1f}"
@@ -180,6 +176,16 @@ def run_fit(args: argparse.Namespace) -> int:
         f"ForwardExplore: turn_probability={forward.params.turn_probability:.4f} lapse={forward.lapse:.4f} "
         f"logL={forward.loglik:.1f} BIC={b_fe:.1f}{_flag_note(forward.flags)}  -> {forward_path}"
     )
+    for row in report["participants"] if len(report["participants"]) <= CONSOLE_PARTICIPANTS else ():
+        print(
+            f"participant {row['participant']} (group {row['group']}): {row['n_episodes']} episodes, "
+            f"{row['n_steps']} steps; better per log-likelihood at the pooled fit: {row['better']}"
+        )
+    for row in report["groups"]:
+        print(
+            f"group {row['group']}: {row['n_participants']} participants, {row['n_episodes']} episodes; "
+            f"better per log-likelihood at the pooled fit: {row['better']}"
+        )
     print(
         f"better by BIC: {'adaptive-switch' if b_as < b_fe else 'forward-explore'}; report -> {report_path}"
     )
@@ -194,15 +200,19 @@ def _flags(flags) -> list[dict]:
     return [{"parameter": f.parameter, "code": f.code, "message": f.message} for f in flags]
 
 
-def _report(episodes, adaptive, forward, args, fit_s: float) -> dict:
+def _report(episodes, adaptive, forward, args, fit_s: float, found) -> dict:
+    from app.commands.fit.logs import label_cells
     from strategies.fit.fog import bic
 
     p = adaptive.params
     rows = []
-    for ep, la, lf in zip(episodes, adaptive.episode_loglik, forward.episode_loglik, strict=True):
+    for ep, one, la, lf in zip(
+        episodes, found.used, adaptive.episode_loglik, forward.episode_loglik, strict=True
+    ):
         rows.append(
             {
                 "source": ep.source,
+                **label_cells(one.label),
                 "scenario": ep.task.scenario_id,
                 "condition": ep.task.condition,
                 "n_steps": len(ep.classes),
@@ -249,7 +259,51 @@ def _report(episodes, adaptive, forward, args, fit_s: float) -> dict:
             "n_free": forward.n_free,
         },
         "episodes": rows,
+        "participants": (participants := _participants(rows)),
+        "groups": _groups(participants),
+        "sources": list(getattr(args, "sources", [])),
+        "skipped": found.skipped_document(),
     }
+
+
+def _groups(participants: list[dict]) -> list[dict]:
+    from app.commands.fit.logs import by_group
+
+    sums = ("n_episodes", "n_steps", "loglik_adaptive_switch", "loglik_forward_explore")
+    groups = by_group(participants, sums)
+    for g in groups:
+        better = g["loglik_adaptive_switch"] > g["loglik_forward_explore"]
+        g["better"] = "adaptive-switch" if better else "forward-explore"
+    return groups
+
+
+def _participants(rows: list[dict]) -> list[dict]:
+    """Per participant of a study: episodes, steps and log-likelihood under both models at the pooled fit
+    (the fit pools every episode; a participant's own fit is `fit fog study:ID` on their episodes alone)."""
+    out: dict[tuple, dict] = {}
+    for r in rows:
+        if r["participant"] is None:
+            continue
+        one = out.setdefault(
+            (r["study"], r["participant"]),
+            {
+                "study": r["study"],
+                "participant": r["participant"],
+                "group": r["group"],
+                "n_episodes": 0,
+                "n_steps": 0,
+                "loglik_adaptive_switch": 0.0,
+                "loglik_forward_explore": 0.0,
+            },
+        )
+        one["n_episodes"] += 1
+        one["n_steps"] += r["n_steps"]
+        one["loglik_adaptive_switch"] += r["loglik_adaptive_switch"]
+        one["loglik_forward_explore"] += r["loglik_forward_explore"]
+    for one in out.values():
+        better = one["loglik_adaptive_switch"] > one["loglik_forward_explore"]
+        one["better"] = "adaptive-switch" if better else "forward-explore"
+    return list(out.values())
 
 
 def _figures(folder: Path, report: dict) -> None:

@@ -82,13 +82,23 @@ def _fit_options(args: argparse.Namespace) -> dict:
 
 
 def run_fit(args: argparse.Namespace) -> int:
-    from app.commands.fit.logs import load_episode_logs
+    from app.commands.fit.logs import by_group, load_fit_episodes
     from strategies.fit.lag import fit_lag
 
-    logs = load_episode_logs(args.logs)
+    found = load_fit_episodes(args.logs, getattr(args, "labels", None))
+    logs = [e.log for e in found.used]
     result = fit_lag(logs, **_fit_options(args), seed=args.seed)
+    document = result.to_document() | {
+        "participants": (participants := _participants(found)),
+        "groups": by_group(participants, ("n_episodes",)),
+        "sources": list(getattr(args, "sources", [])),
+        "skipped": found.skipped_document(),
+    }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result.to_document(), indent=1) + "\n", encoding="utf-8")
+    args.out.write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
+    line = found.skipped_line()
+    if line:
+        print(line)
     for name, c in result.conditions.items():
         selected = c.selected_lag if c.selected_lag is not None else f"> {result.max_lag}"
         paper = c.paper_selected_lag if c.paper_selected_lag is not None else "-"
@@ -102,6 +112,29 @@ def run_fit(args: argparse.Namespace) -> int:
         _write_params(result, args.params_dir, args.base)
     print(f"wrote {args.out}")
     return 0
+
+
+def _participants(found) -> list[dict]:
+    """Per participant of a study: group, and the episodes and step rows (per condition) that went into the
+    pooled tests (the tests pool every episode of a condition)."""
+    out: dict[tuple, dict] = {}
+    for one in found.used:
+        if one.label is None:
+            continue
+        row = out.setdefault(
+            (one.label.study, one.label.participant),
+            {
+                "study": one.label.study,
+                "participant": one.label.participant,
+                "group": one.label.group,
+                "n_episodes": 0,
+                "rows_by_condition": {},
+            },
+        )
+        row["n_episodes"] += 1
+        condition = str(one.log.header.get("condition", {}).get("name"))
+        row["rows_by_condition"][condition] = row["rows_by_condition"].get(condition, 0) + len(one.log.steps)
+    return list(out.values())
 
 
 def _write_params(result, folder: Path, base: str) -> None:

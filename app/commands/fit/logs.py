@@ -1,11 +1,149 @@
 """Reading the logs a fit takes: episode logs (`sim.log`, several episodes a file) and passive logs
 (`sim.passive_log`, one a file), each refused in one line naming the file (and the line) when it is not
 what the analysis reads.
+
+`load_fit_episodes` gives the episodes a fit uses and, counted with the reason, the ones it skips rather
+than failing the whole run on them (`skip_reason`): an episode with no steps, one cut short (a server
+crash; a person's hunt stopped before its end by a reload or by the server, or with no end row), and
+whatever the analysis cannot read (`fog`: an episode not under fog). A robot's episode stopped by a step
+limit (`run --max-steps`, `bench`) is fitted as it is: that stop is the experimenter's choice. Each
+episode keeps its `Label` (participant, group, condition) when it came from a study (`study:ID`, an export
+folder).
 """
 
 from __future__ import annotations
 
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
+
+# the end reasons of an episode that ran to its own end (sim.episode): time up, every target classified
+OWN_ENDS = ("time_up", "all_classified")
+PERSON_AGENT = "keyboard"  # the agent name of every hunt a person played (strategies.keyboard)
+CONSOLE_PARTICIPANTS = 12  # more participants than this: their rows are in the JSON document only
+
+
+@dataclass(frozen=True)
+class FitEpisode:
+    """An episode a fit reads: its log, where it came from (a file, or a study's participant) and label."""
+
+    log: Any  # sim.log.EpisodeLog
+    source: str
+    label: Any = None  # app.exports.study_logs.Label, or None for a plain log file
+
+
+@dataclass(frozen=True)
+class FitEpisodes:
+    used: tuple[FitEpisode, ...]
+    skipped: tuple[tuple[FitEpisode, str], ...]  # (episode, reason)
+
+    def skipped_document(self) -> dict[str, Any]:
+        """What was skipped and why, for the fit's JSON document."""
+        return {
+            "n_episodes": len(self.used) + len(self.skipped),
+            "n_used": len(self.used),
+            "n_skipped": len(self.skipped),
+            "by_reason": dict(Counter(reason for _, reason in self.skipped)),
+            "episodes": [
+                {"source": e.source, "reason": reason, **label_cells(e.label)} for e, reason in self.skipped
+            ],
+        }
+
+    def skipped_line(self) -> str | None:
+        """One console line on what was skipped, or None when nothing was."""
+        if not self.skipped:
+            return None
+        counts = Counter(reason for _, reason in self.skipped)
+        why = "; ".join(f"{n} {reason}" for reason, n in counts.most_common())
+        return f"skipped {len(self.skipped)} of {len(self.used) + len(self.skipped)} episodes: {why}"
+
+    def participants_document(self) -> list[dict[str, Any]]:
+        """Per participant of a study (labelled episodes only): group, episodes used and skipped."""
+        rows: dict[tuple, dict[str, Any]] = {}
+        for e, reason in [*((e, None) for e in self.used), *self.skipped]:
+            if e.label is None:
+                continue
+            key = (e.label.study, e.label.participant)
+            row = rows.setdefault(
+                key,
+                {"study": key[0], "participant": key[1], "group": e.label.group, "used": 0, "skipped": 0},
+            )
+            row["used" if reason is None else "skipped"] += 1
+        return list(rows.values())
+
+
+def by_group(participants: list[dict[str, Any]], sums: tuple[str, ...]) -> list[dict[str, Any]]:
+    """The participants' rows (each with study, participant, group) summed per study and group over the
+    `sums` fields, with the number of participants."""
+    out: dict[tuple, dict[str, Any]] = {}
+    for row in participants:
+        group = out.setdefault(
+            (row["study"], row["group"]),
+            {"study": row["study"], "group": row["group"], "n_participants": 0, **dict.fromkeys(sums, 0)},
+        )
+        group["n_participants"] += 1
+        for key in sums:
+            group[key] += row[key]
+    return list(out.values())
+
+
+def label_cells(label: Any) -> dict[str, Any]:
+    """A label's fields (participant, group, ...), all None for an unlabelled log file."""
+    if label is None:
+        return {"study": None, "participant": None, "session": None, "group": None, "episode": None}
+    cells = label.as_dict()
+    cells.pop("condition")
+    return cells
+
+
+def skip_reason(log: Any) -> str | None:
+    """Why a fit skips this episode, or None when it is fitted (see the module docstring)."""
+    end = (log.end or {}).get("reason")
+    if not log.steps:
+        return f"no steps (ended {end})" if end else "no steps"
+    if end == "crashed":
+        return "cut by a crash of the server"
+    person = (log.header.get("agent") or {}).get("name") == PERSON_AGENT
+    if person and end is None:
+        return "no end row (still running, or cut off)"
+    if person and end not in OWN_ENDS:
+        return f"stopped before its end ({end}: a reload, or the server stopping the hunt)"
+    return None
+
+
+def load_fit_episodes(
+    paths: list[Path], labels: dict | None = None, reject: Callable[[Any], str | None] | None = None
+) -> FitEpisodes:
+    """Every episode of the files, split into those a fit uses and those it skips, with the reason
+    (`skip_reason`, then `reject`: the analysis' own). `labels` maps a file to its study label. None used:
+    a ValueError saying what was skipped, or that the files hold no episode."""
+    labels = labels or {}
+    used, skipped = [], []
+    for path in paths:
+        logs = load_episode_logs([path])
+        label = labels.get(path)
+        for i, log in enumerate(logs):
+            if label is not None:
+                source = f"study {label.study}: {label.describe()}"
+            else:
+                source = f"{path}" if len(logs) == 1 else f"{path} (episode {i + 1})"
+            one = FitEpisode(log, source, label)
+            reason = skip_reason(log) or (reject(log) if reject is not None else None)
+            if reason is None:
+                used.append(one)
+            else:
+                skipped.append((one, reason))
+    out = FitEpisodes(tuple(used), tuple(skipped))
+    if not used:
+        if not skipped:
+            raise ValueError(f"{', '.join(map(str, paths))}: no episodes in the given files")
+        if len(skipped) == 1:
+            e, reason = skipped[0]
+            raise ValueError(f"{e.source}: the episode was skipped ({reason}): nothing to fit")
+        raise ValueError(f"every episode was skipped ({out.skipped_line()}): nothing to fit")
+    return out
 
 
 def load_episode_logs(paths: list[Path]) -> list:

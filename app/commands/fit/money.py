@@ -98,13 +98,12 @@ def _params_of(fit: Any, reach_m: float) -> Any:
 def run_fit(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from app.commands.fit.logs import load_episode_logs
+    from app.commands.fit.logs import CONSOLE_PARTICIPANTS, by_group, load_fit_episodes
     from strategies.fit.money import CandidateModel, decisions_by_condition, fit_decisions
     from strategies.params import params_to_dict, save_params
 
-    logs = load_episode_logs(args.logs)
-    if not logs:
-        raise ValueError(f"{', '.join(map(str, args.logs))}: no episodes in the given files")
+    found = load_fit_episodes(args.logs, getattr(args, "labels", None))
+    logs = [e.log for e in found.used]  # a decision's `episode` is its place here
     skipped: dict[str, list] = {}
     by_condition = decisions_by_condition(
         tqdm(logs, desc="decision points", unit="episode", leave=False, disable=None),
@@ -136,12 +135,16 @@ def run_fit(args: argparse.Namespace) -> int:
         "conditions": {
             c: {**f.as_dict(), "visits_left_out": len(skipped.get(c, []))} for c, f in fits.items()
         },
+        "participants": (participants := _participants(found, by_condition)),
+        "groups": by_group(participants, ("n_episodes", "n_decisions")),
+        "sources": list(getattr(args, "sources", [])),
+        "skipped": found.skipped_document(),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
     if args.figures is not None:
         args.figures.mkdir(parents=True, exist_ok=True)
-        _write_fit_tables(args.figures, fits, by_condition)
+        _write_fit_tables(args.figures, fits, by_condition, found)
         _plot_indices(args.figures / "indices.png", fits)
         for c, f in fits.items():
             save_params(
@@ -152,6 +155,19 @@ def run_fit(args: argparse.Namespace) -> int:
             f"{c}: {f.n_episodes} episodes, {f.n_decisions} decisions; beta_B={f.beta[0]:.3g}/bit "
             f"beta_D={f.beta[1]:.3g}/m beta_J={f.beta[2]:.3g}/feature; I_IG={_fmt(f.I_IG, f.I_IG_ci)} m/bit, "
             f"I_IC={_fmt(f.I_IC, f.I_IC_ci)} features/bit"
+        )
+    line = found.skipped_line()
+    if line:
+        print(line)
+    for row in document["participants"] if len(document["participants"]) <= CONSOLE_PARTICIPANTS else ():
+        print(
+            f"participant {row['participant']} (group {row['group']}): {row['n_episodes']} episodes, "
+            f"{row['n_decisions']} decisions"
+        )
+    for row in document["groups"]:
+        print(
+            f"group {row['group']}: {row['n_participants']} participants, {row['n_episodes']} episodes, "
+            f"{row['n_decisions']} decisions"
         )
     print(f"wrote {args.out} (params of {chosen!r})" + (f" and {args.figures}/" if args.figures else ""))
     return 0
@@ -164,7 +180,38 @@ def _fmt(value: float, ci: tuple[float, float]) -> str:
     return f"{one(value)} [{one(ci[0])}, {one(ci[1])}]"
 
 
-def _write_fit_tables(folder: Path, fits: dict, by_condition: dict) -> None:
+def _participants(found, by_condition: dict) -> list[dict]:
+    """Per participant of a study: group, episodes fitted and decision points in the pooled fit (per
+    condition)."""
+    decisions = {}
+    for c, ds in by_condition.items():
+        for d in ds:
+            decisions.setdefault(d.episode, {}).setdefault(c, 0)
+            decisions[d.episode][c] += 1
+    out: dict[tuple, dict] = {}
+    for i, one in enumerate(found.used):
+        if one.label is None:
+            continue
+        row = out.setdefault(
+            (one.label.study, one.label.participant),
+            {
+                "study": one.label.study,
+                "participant": one.label.participant,
+                "group": one.label.group,
+                "n_episodes": 0,
+                "n_decisions": 0,
+                "n_decisions_by_condition": {},
+            },
+        )
+        row["n_episodes"] += 1
+        for c, n in decisions.get(i, {}).items():
+            row["n_decisions"] += n
+            row["n_decisions_by_condition"][c] = row["n_decisions_by_condition"].get(c, 0) + n
+    return list(out.values())
+
+
+def _write_fit_tables(folder: Path, fits: dict, by_condition: dict, found) -> None:
+    from app.commands.fit.logs import label_cells
     from strategies.fit.money import choice_probabilities
 
     rows = []
@@ -177,10 +224,15 @@ def _write_fit_tables(folder: Path, fits: dict, by_condition: dict) -> None:
         beta = fits[c].beta
         for d in decisions:
             b, dist, j = d.features[d.chosen]
+            label = label_cells(found.used[d.episode].label)
             decision_rows.append(
                 {
                     "condition": c,
-                    "episode": d.episode,
+                    "episode": d.episode,  # its place among the fitted episodes
+                    "participant": label["participant"],
+                    "group": label["group"],
+                    "session": label["session"],
+                    "session_episode": label["episode"],  # its index in the study session
                     "k": d.k,
                     "target": d.target,
                     "features_read": d.n_read,

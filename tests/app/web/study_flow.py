@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 from typing import Any
 
@@ -66,3 +67,58 @@ def walk_to_active(client: httpx.Client, study: str = "demo", pid: str = "P1") -
 
 def send(ws: Any, **message: Any) -> None:
     ws.send(json.dumps(message))
+
+
+def steer_keys(pose: tuple[float, float, float], goal_xy: tuple[float, float]) -> tuple[int, int]:
+    """(forward, turn) keys that turn the avatar toward `goal_xy`, then walk up to it (test-side truth:
+    the page has none)."""
+    x, y, theta = pose
+    error = math.atan2(goal_xy[1] - y, goal_xy[0] - x) - theta
+    error = math.atan2(math.sin(error), math.cos(error))
+    if abs(error) > 0.15:
+        return 0, (1 if error > 0 else -1)
+    return (1 if math.hypot(goal_xy[0] - x, goal_xy[1] - y) > 0.6 else 0), 0
+
+
+def play_hunt(
+    server: Any, client: httpx.Client, study: str, participant_id: str, timeout_s: float = 60.0
+) -> dict[str, bool]:
+    """Play the participant's current hunt to its end on `server` (a `LiveServer` running its hunts in its
+    own process, `hunt_workers=0`, whose hunts the test may read): attach a first-person view (that starts
+    the clock), walk to the target nearest the start, read its first feature and classify it as the
+    treasure. Returns whether it revealed and classified."""
+    import websockets.sync.client as wsc
+
+    from tests.app.viser_probe import open_probe
+
+    started = client.post(f"/api/study/{study}/active/start").raise_for_status().json()
+    hunt = server.app.state.hunts.local_hub.hunt(participant_id)
+    x, y, _ = hunt.pose
+    goal = min(hunt.episode.scenario.targets, key=lambda t: math.hypot(t.x_m - x, t.y_m - y))
+    headers = {"Cookie": cookie_header(client)}
+    revealed = classified = False
+    with (
+        open_probe(server.ws_url + started["viser_path"], extra_headers=headers, origin=server.url),
+        wsc.connect(f"{server.ws_url}/ws/study/{study}", additional_headers=headers, origin=server.url) as ws,
+    ):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                text = ws.recv(timeout=0.1)
+            except TimeoutError:
+                text = None
+            if text is not None:
+                hud = json.loads(text)
+                if hud.get("ended"):
+                    break
+                if hud.get("target") and not revealed:
+                    send(ws, type="reveal", target=hud["target"]["label"])
+                    revealed = True
+                elif hud.get("target") and hud["target"]["features"][0]["value"] and not classified:
+                    send(ws, type="classify", target=hud["target"]["label"], label="treasure")
+                    classified = True
+            forward, turn = steer_keys(hunt.pose, (goal.x_m, goal.y_m))
+            send(ws, type="keys", forward=forward, turn=turn)
+        else:
+            raise AssertionError(f"the hunt did not end within {timeout_s} s")
+    return {"revealed": revealed, "classified": classified}

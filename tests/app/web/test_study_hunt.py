@@ -17,7 +17,14 @@ import websockets.sync.client as wsc
 from sim.episode import Episode
 from strategies.base import ReplayStrategy
 from tests.app.viser_probe import open_probe
-from tests.app.web.study_flow import Recorder, cookie_header, participant_client, send, walk_to_active
+from tests.app.web.study_flow import (
+    Recorder,
+    cookie_header,
+    participant_client,
+    send,
+    steer_keys,
+    walk_to_active,
+)
 
 PROTOCOL = {
     "format": "treasurehunt-protocol/1",
@@ -59,16 +66,6 @@ def visible_region(pose, depth_angles_rad, depth_m) -> shapely.Polygon:
     return shapely.make_valid(shapely.Polygon([(x, y), *map(tuple, ends)]))
 
 
-def _steer(hunt, goal_xy):
-    """Keys that turn the avatar toward `goal_xy`, then walk (test-side truth: the page has none)."""
-    x, y, theta = hunt.pose
-    error = math.atan2(goal_xy[1] - y, goal_xy[0] - x) - theta
-    error = math.atan2(math.sin(error), math.cos(error))
-    if abs(error) > 0.15:
-        return 0, (1 if error > 0 else -1)
-    return (1 if math.hypot(goal_xy[0] - x, goal_xy[1] - y) > 0.6 else 0), 0
-
-
 def test_a_fogged_trial_sends_nothing_hidden(local_server, study, admin_headers):
     recorder = Recorder()
     app_messages: list[str] = []
@@ -108,7 +105,7 @@ def test_a_fogged_trial_sends_nothing_hidden(local_server, study, admin_headers)
                     elif hud.get("target") and hud["target"]["features"][0]["value"] and not classified:
                         send(ws, type="classify", target=hud["target"]["label"], label="treasure")
                         classified = True
-                forward, turn = _steer(hunt, (goal.x_m, goal.y_m))
+                forward, turn = steer_keys(hunt.pose, (goal.x_m, goal.y_m))
                 send(ws, type="keys", forward=forward, turn=turn)
             assert revealed and classified, "the scripted participant never reached a target"
             probe.wait_for(lambda s: True, timeout_s=1)

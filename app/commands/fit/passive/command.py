@@ -115,7 +115,10 @@ def run_fit(args: argparse.Namespace) -> int:
         each=progress("fit passive"),
         response_times=not args.no_rt,
     )
-    doc = document(result, [str(p) for p in args.logs])
+    labels = getattr(args, "labels", {})
+    # a study's logs are temporary files (study:ID) or the export's: name them by whose they are
+    names = [f"study {labels[p].study}: {labels[p].describe()}" if p in labels else str(p) for p in args.logs]
+    doc = document(result, names) | {"studies": list(getattr(args, "sources", []))}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
     written = [args.out]
