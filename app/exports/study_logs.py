@@ -146,33 +146,8 @@ def study_logs(store: Store, study_id: str, *, include_pilot: bool = False) -> S
     notes: list[str] = []
     for session in study_sessions(store, study_id):
         participant = by_id.get(session.participant_id or "")
-        if participant is None:
-            continue
-        group = session_group(session, participant)
-        label = Label(study_id, participant.id, session.id, group)
-        try:
-            log = store.passive_log(session.id)
-            if log.trials:
-                passive.append(LabelledPassive(label, log))
-        except NoPassiveLog as exc:
-            if store.passive_trials(session.id):
-                notes.append(f"session {session.id}: passive trials but no passive log ({exc.reason})")
-        stored = episode_lines(store, session.id)
-        if not stored:
-            continue
-        indices = [e.index for e in store.session_detail(session.id).episodes][: len(stored)]
-        if len(indices) != len(stored):
-            raise RuntimeError(f"session {session.id}: {len(stored)} episode logs, {len(indices)} episodes")
-        for index, ep in zip(indices, stored, strict=True):
-            condition = (ep.header.get("condition") or {}).get("name")
-            episodes.append(
-                LabelledEpisode(
-                    Label(study_id, participant.id, session.id, group, index, _text(condition)),
-                    tuple(ep.lines),
-                    ep.end_reason,
-                    len(ep.steps),
-                )
-            )
+        if participant is not None:
+            _add_session(store, session, participant, episodes, passive, notes)
     return StudyLogs(
         study=study_id,
         participants=len(by_id),
@@ -185,6 +160,58 @@ def study_logs(store: Store, study_id: str, *, include_pilot: bool = False) -> S
         },
         notes=tuple(notes),
     )
+
+
+def session_logs(store: Store, session_id: str) -> StudyLogs | None:
+    """One participant's session (`session:ID`), labelled as `study_logs` labels it, whoever the participant
+    is (excluded or pilot: the session was asked for by its id); None for a session that is no
+    participant's (a robot run, an import). An unknown session raises `UnknownSession`."""
+    summary = store.session_detail(session_id).summary
+    if summary.participant_id is None or summary.study_id is None:
+        return None
+    participant = store.get_participant(summary.participant_id)
+    episodes: list[LabelledEpisode] = []
+    passive: list[LabelledPassive] = []
+    notes: list[str] = []
+    _add_session(store, summary, participant, episodes, passive, notes)
+    return StudyLogs(summary.study_id, 1, tuple(episodes), tuple(passive), {}, tuple(notes))
+
+
+def _add_session(
+    store: Store,
+    session: SessionSummary,
+    participant: Participant,
+    episodes: list[LabelledEpisode],
+    passive: list[LabelledPassive],
+    notes: list[str],
+) -> None:
+    """Append the session's labelled episode and passive logs."""
+    study_id = participant.study_id
+    group = session_group(session, participant)
+    label = Label(study_id, participant.id, session.id, group)
+    try:
+        log = store.passive_log(session.id)
+        if log.trials:
+            passive.append(LabelledPassive(label, log))
+    except NoPassiveLog as exc:
+        if store.passive_trials(session.id):
+            notes.append(f"session {session.id}: passive trials but no passive log ({exc.reason})")
+    stored = episode_lines(store, session.id)
+    if not stored:
+        return
+    indices = [e.index for e in store.session_detail(session.id).episodes][: len(stored)]
+    if len(indices) != len(stored):
+        raise RuntimeError(f"session {session.id}: {len(stored)} episode logs, {len(indices)} episodes")
+    for index, ep in zip(indices, stored, strict=True):
+        condition = (ep.header.get("condition") or {}).get("name")
+        episodes.append(
+            LabelledEpisode(
+                Label(study_id, participant.id, session.id, group, index, _text(condition)),
+                tuple(ep.lines),
+                ep.end_reason,
+                len(ep.steps),
+            )
+        )
 
 
 @dataclass(frozen=True)

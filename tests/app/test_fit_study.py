@@ -173,3 +173,17 @@ def test_an_unknown_study_a_study_without_hunts_and_a_plain_folder_are_one_line_
     assert "has no passive trials" in err
     err = _error(capsys, ["fit", "money", tmp_path, "--out", out])
     assert "without a manifest.json" in err
+
+
+def test_a_participant_session_is_labelled_too(played, tmp_path, capsys):
+    data, _ = played
+    with Store(database_url_for(str(data), None)) as store:
+        p1 = store.participant_by_pid(STUDY, "P1")
+        (session,) = [s for s in store.list_sessions(study_id=STUDY) if s.participant_id == p1.id]
+    doc, _ = fit(capsys, "lag", f"session:{session.id}", tmp_path / "l.json", "--data-dir", data)
+    assert [(r["participant"], r["group"], r["n_episodes"]) for r in doc["participants"]] == [
+        (p1.id, p1.group, 1)
+    ]
+    (skipped,) = doc["skipped"]["episodes"]
+    assert (skipped["participant"], skipped["session"], skipped["episode"]) == (p1.id, session.id, 0)
+    assert skipped["source"] == f"study {STUDY}: participant {p1.id}, group {p1.group}, episode 0 (fog)"

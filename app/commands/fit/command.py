@@ -119,9 +119,7 @@ def _reading_sessions(handler):
             for n, item in enumerate(items):
                 folder = Path(tmp) / str(n)
                 if item.startswith(SESSION_PREFIX):
-                    paths.append(
-                        _session_file(store(), args.analysis, item.removeprefix(SESSION_PREFIX), folder)
-                    )
+                    paths.extend(_session_files(store(), args, item.removeprefix(SESSION_PREFIX), folder))
                 elif item.startswith(STUDY_PREFIX):
                     paths.extend(_study_files(store(), args, item.removeprefix(STUDY_PREFIX), folder))
                 elif Path(item).is_dir():
@@ -155,19 +153,33 @@ class _StoreOnDemand:
             self.store.__exit__(*exc)
 
 
-def _session_file(store, analysis: str, session_id: str, folder: Path) -> Path:
+def _session_files(store, args: argparse.Namespace, session_id: str, folder: Path) -> list[Path]:
+    """The stored session as files: for `passive`, its passive log (whose header names the participant);
+    else its episode log, one file per episode labelled in args.labels when it is a participant's session
+    (`app.exports.study_logs.session_logs`), one file for the whole session otherwise."""
+    from app.exports.jsonl import write_lines
+    from app.exports.study_logs import session_logs
     from app.store import UnknownSession
 
     folder.mkdir()
     path = folder / f"{session_id}.jsonl"
     try:
-        if analysis == "passive":
+        if args.analysis == "passive":
             _write_passive_session(store, session_id, path)
-        else:
+            return [path]
+        logs = session_logs(store, session_id)
+        if logs is None or not logs.episodes:
             store.export_jsonl(session_id, path)
+            return [path]
     except UnknownSession as exc:
         raise ValueError(str(exc)) from None
-    return path
+    paths = []
+    for i, one in enumerate(logs.episodes):
+        path = folder / f"episode-{i}.jsonl"
+        write_lines(path, one.lines)
+        args.labels[path] = one.label
+        paths.append(path)
+    return paths
 
 
 def _study_files(store, args: argparse.Namespace, study_id: str, folder: Path) -> list[Path]:
