@@ -12,7 +12,8 @@ LOGS are any mix of
   `--include-pilot` (`app.exports.study_logs.study_logs`, the same participants the study export writes).
 A stored session or study is written as the JSON Lines files `export` writes and read by the same reader
 as files: the fits read no database. The episodes (or, for `passive`, the passive logs) of a study, from
-the store or its export, carry their participant, group and condition (args.labels); the fits label their
+the store or its export, and of a participant's `session:ID`, carry their participant, group and condition
+(args.labels); the fits label their
 results with them and count what they skip (`app.commands.fit.logs.load_fit_episodes`). A study with no
 hunts (or, for `passive`, no passive trials) of its included participants, and an unknown study, are
 one-line errors.
