@@ -4,12 +4,15 @@
 
 - `manifest.json`: the study (id, name, protocol); each participant session with its files; every file
   with its bytes and SHA-256 and its `rows` (CSV, the header row not counted) or `lines` (JSON Lines);
-  the Psych-DS keyword labels; counts, notes and warnings; `ended_by_crash`: every episode a crash of the
+  the Psych-DS keyword labels; counts, notes and warnings (among them each participant with more
+  interruptions than the protocol's `max_interruptions`); `ended_by_crash`: every episode a crash of the
   server cut (end reason `crashed`, its session, participant and file).
 - `csv/`: `app.exports.tables.export_csv` of the study's sessions (sessions, episodes, steps, decisions,
-  passive_trials), `participants.csv` (`PARTICIPANT_COLUMNS`, then `PARTICIPANT_SUMMARY_COLUMNS` made from
-  their events) and `participant_events.csv` (`EVENT_COLUMNS`: device checks, fullscreen changes,
-  attention answers scored, debrief comments, each stamped by the server).
+  passive_trials), `participants.csv` (`PARTICIPANT_COLUMNS`, the last of them `interruptions`: how many
+  passive trials a reload left unanswered and hunts were cut before their end (`stopped`), then
+  `PARTICIPANT_SUMMARY_COLUMNS` made from their events) and `participant_events.csv` (`EVENT_COLUMNS`:
+  device checks, fullscreen changes, attention answers scored, debrief comments, each stamped by the
+  server).
 
 Pilot participants (the experimenter's previews) and their sessions are left out unless `include_pilot`;
 the manifest counts those left out.
@@ -80,6 +83,7 @@ from app.exports.tables import cell, export_csv, step_cells
 from app.store import Store
 from app.store.models import utcnow
 from app.store.records import NoPassiveLog, Participant, SessionSummary, Study, UnknownStudy
+from app.study.protocol import DEFAULT_MAX_INTERRUPTIONS
 from sim.passive_log import PassiveLog
 
 MANIFEST_FORMAT = "treasurehunt.study-export/1"
@@ -94,7 +98,11 @@ PARTICIPANT_COLUMNS = (
     "excluded_by",
     "excluded_reason",
     "pilot",
+    # from their sessions: passive trials left unanswered by a reload and hunts cut before their end (end
+    # reason `stopped`: a reload, or the process running it lost); empty for an excluded participant
+    "interruptions",
 )
+CUT_HUNT_END_REASONS = ("stopped",)
 # per participant, from their events: attention checks right / asked, the last device check's verdict
 PARTICIPANT_SUMMARY_COLUMNS = ("attention_correct", "attention_checks", "device_verdict", "fullscreen_exits")
 EVENT_COLUMNS = ("id", "participant_id", "kind", "step", "created_at", "data")
@@ -106,7 +114,8 @@ HIDDEN_DRAWS = {
     "passive": "a passive trial's key is its `draw` (csv/passive_trials.csv, passive/*.jsonl, psychds/): its "
     "pair is strategies.stimuli.draw_trial(CueValidityTable(), ..., left_is_treasure=correct_side == 'left', "
     "rng=that generator); the side (the design cell) is balanced in each block by a key of its own; a "
-    "repeated trial gets a new key and a pair unlike the attempt before",
+    "repeat of an interrupted trial reuses its first attempt's key and so shows the same pair (data from "
+    "runners before this rule drew a repeat under the key of its own attempt)",
     "active": "a hunt's seed (episodes.csv, the log header's seed) is its key as an integer: "
     "sim.episode.Episode(scenario, condition, seed) redraws the world's classes and features, the "
     "recognition noise and, under the protocol's start_region, the start pose (the header's start_pose)",
@@ -260,13 +269,17 @@ class _Export:
         directory = self.root / "csv"
         paths = export_csv(self.store, directory, [s.id for s in self.sessions])
         summary = _event_summary(self.events)
+        interruptions = self._interruptions()
         with open(directory / "participants.csv", "w", encoding="utf-8", newline="") as f:
             writer = csv.writer(f)
             writer.writerow(PARTICIPANT_COLUMNS + PARTICIPANT_SUMMARY_COLUMNS)
             for p in self.participants:
                 mine = summary.get(p.id, {})
                 writer.writerow(
-                    [cell(getattr(p, c)) for c in PARTICIPANT_COLUMNS]
+                    [
+                        cell(interruptions.get(p.id) if c == "interruptions" else getattr(p, c))
+                        for c in PARTICIPANT_COLUMNS
+                    ]
                     + [
                         cell(mine.get(c, 0 if c != "device_verdict" else None))
                         for c in PARTICIPANT_SUMMARY_COLUMNS
@@ -292,6 +305,27 @@ class _Export:
                     self.files[rel] = {"rows": len(listed)}
                 else:
                     self.files[rel] = {"rows": sum(1 for _ in rows)}
+
+    def _interruptions(self) -> dict[str, int]:
+        """Per participant (excluded ones are not read): passive trials a reload left unanswered, and
+        hunts cut before their end; a warning for each above the protocol's `max_interruptions`."""
+        counts = {p.id: 0 for p in self.participants if p.id not in self.excluded}
+        for session in self.subject_sessions:
+            if session.participant_id not in counts:
+                continue
+            cut_trials = sum(t.interrupted for t in self.store.passive_trials(session.id))
+            episodes = self.store.session_detail(session.id).episodes
+            cut_hunts = sum(e.end_reason in CUT_HUNT_END_REASONS for e in episodes)
+            counts[session.participant_id] += cut_trials + cut_hunts
+        limit = _max_interruptions(self.study.protocol)
+        over = {pid: n for pid, n in counts.items() if n > limit}
+        for pid, n in over.items():
+            self.warnings.append(
+                f"participant {pid}: {n} interruptions (passive trials left unanswered by a reload, hunts "
+                f"cut before their end), more than the protocol's max_interruptions ({limit}): a flaky "
+                "connection, or reloads to probe the task; see participants.csv and csv/passive_trials.csv"
+            )
+        return counts
 
     # -- one participant session -----------------------------------------------------------------------
 
@@ -446,6 +480,12 @@ def _event_summary(events: Sequence[Any]) -> dict[str, dict[str, Any]]:
         elif e.kind == "fullscreen" and e.data.get("state") == "exit":
             mine["fullscreen_exits"] = mine.get("fullscreen_exits", 0) + 1
     return out
+
+
+def _max_interruptions(protocol: Any) -> int:
+    """The protocol's `max_interruptions` (its default when the stored document predates it)."""
+    value = protocol.get("max_interruptions") if isinstance(protocol, Mapping) else None
+    return value if isinstance(value, int) and not isinstance(value, bool) else DEFAULT_MAX_INTERRUPTIONS
 
 
 def _group(session: SessionSummary, participant: Participant) -> str | None:

@@ -8,6 +8,8 @@
 | `attempt` | int | how often the current trial was interrupted and repeated |
 | `issued` | str or null | the id of the passive trial shown and not yet answered |
 | `issued_at_ms` | float (optional) | when the server issued it (epoch ms): the server's clock on the answer |
+| `shown_at_ms` | float (optional) | when the current passive trial's first attempt was issued (epoch ms): |
+|  |  | kept across its repeats, so a reload gains no time (app.study.steps.passive) |
 | `episode` | int | the index of the next hunt's episode in the session |
 | `running_episode` | int or null | the episode of the hunt running now |
 | `running_worker` | str (optional) | the app process running it (settings.worker_id; "" for one process) |
@@ -40,6 +42,7 @@ class Progress:
     attempt: int = 0
     issued: str | None = None
     issued_at_ms: float | None = None
+    shown_at_ms: float | None = None
     episode: int = 0
     running_episode: int | None = None
     running_worker: str | None = None
@@ -64,6 +67,7 @@ class Progress:
             attempt=document["attempt"],
             issued=document["issued"],
             issued_at_ms=document.get("issued_at_ms"),
+            shown_at_ms=document.get("shown_at_ms"),
             episode=document["episode"],
             running_episode=document["running_episode"],
             running_worker=document.get("running_worker"),
@@ -85,6 +89,7 @@ class Progress:
         optional = {
             "secret": self.secret,
             "issued_at_ms": self.issued_at_ms,
+            "shown_at_ms": self.shown_at_ms,
             "running_worker": self.running_worker,
             "at": None if self.at is None else list(self.at),
             "notice": self.notice,
@@ -101,11 +106,14 @@ class Progress:
 
     def next_trial(self, n_trials: int) -> Progress:
         """The next trial of the current step (`n_trials` long), or the next step after its last."""
-        moved = self.replace(trial=self.trial + 1, attempt=0, issued=None, issued_at_ms=None)
+        moved = self.replace(
+            trial=self.trial + 1, attempt=0, issued=None, issued_at_ms=None, shown_at_ms=None
+        )
         return moved.next_step() if moved.trial >= n_trials else moved
 
     def interrupted(self, on_interrupt: Literal["repeat", "skip"], n_trials: int) -> Progress:
-        """The current trial was cut (a reload, a crash): a fresh attempt at it, or the next trial."""
+        """The current trial was cut (a reload, a crash): a fresh attempt at it (its first showing kept), or
+        the next trial."""
         if on_interrupt == "repeat":
             return self.replace(attempt=self.attempt + 1, issued=None, issued_at_ms=None)
         return self.next_trial(n_trials)

@@ -7,6 +7,7 @@
      "on_repeat_pid": "resume" | "refuse",       # a recruitment id that entered before, entering again
      "network_allowance_ms": 250,                # passive answers later than deadline + this: timed out
      "on_interrupt": "repeat" | "skip",          # a trial left by a reload is kept (marked) and then ...
+     "max_interruptions": 3,                     # the export warns about a participant with more
      "steps": [
        {"kind": "consent", "title": "...", "text": "..."},                 # always the first step
        {"kind": "instructions", "title": "...", "text": "..."},
@@ -34,6 +35,11 @@ who finished or whose progress changed within this many seconds (excluded and de
 first browser's session ends) or is refused with a message; a finished or excluded one is always refused.
 `network_allowance_ms`: the server's interval from issuing a passive trial to receiving its answer may
 exceed the deadline by this much (the network both ways, the drawing) before the answer counts as timed out.
+`max_interruptions`: the study export (app.exports.study) warns about each participant with more
+interruptions than this (passive trials left unanswered by a reload, hunts cut before their end). A reload
+gains nothing (app.study.steps.passive), but many of them mean a flaky connection or a participant probing
+the task: the warning asks the experimenter to look. The default, 3, lets a participant's connection fail
+once or twice in a session without a warning.
 """
 
 from __future__ import annotations
@@ -53,6 +59,7 @@ from app.study.steps.registry import KINDS, Step
 FORMAT = "treasurehunt-protocol/1"
 SHIPPED = ("paper", "demo")  # protocol files in app/study/protocols/
 STEP_KINDS = tuple(KINDS)
+DEFAULT_MAX_INTERRUPTIONS = 3  # a connection may fail once or twice in a session without a warning
 
 
 class ProtocolError(ValueError):
@@ -91,6 +98,7 @@ class Protocol(Model):
     on_repeat_pid: Literal["resume", "refuse"] = "resume"
     network_allowance_ms: int = Field(default=250, ge=0, le=10_000)
     on_interrupt: Literal["repeat", "skip"] = "repeat"
+    max_interruptions: int = Field(default=DEFAULT_MAX_INTERRUPTIONS, ge=0, le=10_000)
     steps: tuple[Step, ...] = Field(min_length=2, max_length=50)
     end_text: str = "Thank you: the study is complete."
     completion: Completion | None = None

@@ -185,11 +185,38 @@ def test_the_csv_tables_hold_the_study_sessions_and_participants_without_their_e
     assert sorted(row[0] for row in sessions) == sorted([study["a"][1], study["b"][1]])
     header, participants = read_csv(directory / "participants.csv")
     assert tuple(header) == PARTICIPANT_COLUMNS + PARTICIPANT_SUMMARY_COLUMNS
+    assert PARTICIPANT_COLUMNS[-1] == "interruptions"
     assert sorted((row[0], row[1]) for row in participants) == sorted(
         [(study["a"][0], "750ms"), (study["b"][0], "no-pressure")]
     )
     assert len(read_csv(directory / "passive_trials.csv")[1]) == 6
     assert len(read_csv(directory / "steps.csv")[1]) == 180
+
+
+def test_each_participant_s_interruptions_are_counted_and_too_many_warned_about(
+    store, keyboard_logs, tmp_path
+):
+    """A participant who reloaded: two passive trials left unanswered and a hunt cut before its end (its
+    log ended `stopped`) are three interruptions; the protocol allows two before the export warns."""
+    study_id = store.create_study("reloads", {"id": "mine", "max_interruptions": 2})
+    cut = [trial(i, "test", interrupted=True, response=None, rt_ms=None) for i in range(2)]
+    reloader, session = participant_session(store, study_id, PIDS["a"], "750ms", [*cut, trial(2, "test")], [])
+    sink = store.episode_sink(session, 0)
+    for row in keyboard_logs["fog"][:5]:  # the hunt was cut here: no end row
+        sink.write(row)
+    sink.close()
+    assert store.end_open_episodes(session, "stopped", [0]) == [0]
+    steady, _ = participant_session(store, study_id, PIDS["b"], "750ms", [trial(0, "test", "b")], [])
+    exported = export_study(store, study_id, tmp_path / "x")
+    _, rows = read_csv(tmp_path / "x" / "csv" / "participants.csv")
+    column = PARTICIPANT_COLUMNS.index("interruptions")
+    assert {row[0]: row[column] for row in rows} == {reloader: "3", steady: "0"}
+    (warning,) = exported.warnings
+    assert (
+        warning.startswith(f"participant {reloader}: 3 interruptions") and "max_interruptions (2)" in warning
+    )
+    manifest = json.loads(exported.manifest.read_text(encoding="utf-8"))
+    assert manifest["warnings"] == [warning]
 
 
 def test_the_psychds_dataset_follows_the_specification(store, study, tmp_path, keyboard_logs):

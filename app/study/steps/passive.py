@@ -15,15 +15,21 @@ asks for each trial and answers it:
 |  | the next trial; `correct` only with feedback (training): in a test block the page learns nothing |
 
 Draws: a trial's design cell (the treasure's side, balanced in each block) is drawn per block under the
-key `passive-sides/{step}/{block}`; its pair per attempt under `passive/{step}/{trial}/{attempt}/{redraw}`,
-and a repeat's pair differs from the attempt before (redrawn under the next key until it does). The trial
+key `passive-sides/{step}/{block}`; its pair under `passive/{step}/{trial}/0/0`, the first attempt's key,
+which every repeat of the trial reuses: a repeat shows the very pair the participant saw before. The trial
 stores its key (`draw`). A request draws the current trial only, whatever the step's size.
 
 The server's clock: a trial is stamped when it is issued and when its answer arrives (`server_ms`); an
 answer later than the trial's deadline plus the protocol's `network_allowance_ms` is stored as timed out
 (`late`, the page's answer kept as `client_response`), and a page's `rt_ms` that does not fit the server's
-interval is flagged (`rt_flag`). A trial shown and not answered when the page reloads is stored as
-interrupted, then repeated with a fresh pair of the same design cell, or skipped (`on_interrupt`).
+interval is flagged (`rt_flag`).
+
+A reload: a trial shown and not answered when the page reloads is stored as interrupted, then repeated or
+skipped (`on_interrupt`). A repeat adds neither evidence nor time: it shows the same pair, and its deadline
+runs from the trial's first showing (progress `shown_at_ms`): the page is given what is left of it, and an
+answer counts as late from the first showing. When the deadline passed before the reload came back, the
+trial is stored timed out (a second row, attempt + 1) and the next one follows. So reloading can never do
+better than letting the trial run out, and the export counts each participant's interruptions.
 """
 
 from __future__ import annotations
@@ -42,8 +48,6 @@ from sim.passive_log import PassiveTrialRecord
 
 if TYPE_CHECKING:
     from strategies.stimuli import PassiveTrial
-
-MAX_REDRAWS = 1000  # a repeat's pair differs from the one before; two equal pairs in a row are rare
 
 
 class PassiveStep(StepModel):
@@ -133,7 +137,8 @@ def block_base(ctx: StepContext, step_index: int) -> int:
 
 
 def draw(ctx: StepContext, step: PassiveStep) -> tuple[str, PassiveTrial]:
-    """The current trial and its draw key (module docstring: Draws)."""
+    """The current trial and its draw key: the first attempt's, whatever the attempt (module docstring:
+    Draws)."""
     from strategies.stimuli import CueValidityTable, block_sides, draw_trial
 
     progress = ctx.progress
@@ -141,25 +146,23 @@ def draw(ctx: StepContext, step: PassiveStep) -> tuple[str, PassiveTrial]:
     assert secret is not None  # the runner gives every participant a secret before any draw
     block, k = divmod(j, step.trials)
     side_left = bool(block_sides(step.trials, rng(draw_key(secret, f"passive-sides/{i}/{block}")))[k])
-    table = CueValidityTable()
-    before = None
-    for attempt in range(progress.attempt + 1):
-        for redraw in range(MAX_REDRAWS):
-            key = draw_key(secret, f"passive/{i}/{j}/{attempt}/{redraw}")
-            trial = draw_trial(
-                table,
-                phase=step.phase,
-                block=block + 1,  # numbered from 1 within the step, as generate_trials does
-                trial=k,
-                left_is_treasure=side_left,
-                deadline_ms=deadline_ms(ctx, step),
-                feedback=step.feedback,
-                rng=rng(key),
-            )
-            if (trial.left, trial.right) != before:
-                break
-        before = (trial.left, trial.right)
+    key = draw_key(secret, f"passive/{i}/{j}/0/0")
+    trial = draw_trial(
+        CueValidityTable(),
+        phase=step.phase,
+        block=block + 1,  # numbered from 1 within the step, as generate_trials does
+        trial=k,
+        left_is_treasure=side_left,
+        deadline_ms=deadline_ms(ctx, step),
+        feedback=step.feedback,
+        rng=rng(key),
+    )
     return key, trial
+
+
+def shown_at_ms(progress: Progress) -> float | None:
+    """When the current trial was first shown: its deadline runs from here, across repeats."""
+    return progress.shown_at_ms if progress.shown_at_ms is not None else progress.issued_at_ms
 
 
 def record(
@@ -230,13 +233,21 @@ def view(ctx: StepContext, step: PassiveStep) -> dict[str, Any]:
 
 
 def next_trial(ctx: StepContext, _: None) -> Handled:
-    """The current trial, issued: the server's clock on it runs from here (asking again: the same one)."""
+    """The current trial, issued: the server's clock on it runs from here, its deadline from its first
+    showing (a repeat gets what is left of it; asking again: the same one)."""
     step = ctx.current(PassiveStep)
     _, trial = draw(ctx, step)
     progress = None
     if ctx.progress.issued is None:
-        progress = ctx.progress.replace(issued=ctx.progress.trial_id(), issued_at_ms=ctx.now_ms())
+        now_ms = ctx.now_ms()
+        first_ms = ctx.progress.shown_at_ms if ctx.progress.shown_at_ms is not None else now_ms
+        progress = ctx.progress.replace(
+            issued=ctx.progress.trial_id(), issued_at_ms=now_ms, shown_at_ms=first_ms
+        )
     issued = progress or ctx.progress
+    full_ms = deadline_ms(ctx, step)
+    first_ms = shown_at_ms(issued)
+    spent_ms = 0.0 if first_ms is None or issued.issued_at_ms is None else issued.issued_at_ms - first_ms
     return Handled(
         progress,
         {
@@ -245,7 +256,7 @@ def next_trial(ctx: StepContext, _: None) -> Handled:
             "n_trials": step.n_trials,
             "left": list(trial.left),
             "right": list(trial.right),
-            "deadline_ms": deadline_ms(ctx, step),
+            "deadline_ms": max(0, round(full_ms - spent_ms)),
             "feedback": step.feedback,
         },
     )
@@ -267,10 +278,16 @@ def answer(ctx: StepContext, body: AnswerIn) -> Handled:
     client_response = None if client_timed_out else body.response
     if not client_timed_out and client_response not in ("left", "right"):
         raise InvalidInput("response must be 'left' or 'right' unless the trial timed out")
-    issued_ms = progress.issued_at_ms
+    issued_ms, first_ms = progress.issued_at_ms, shown_at_ms(progress)
     server_ms = None if issued_ms is None else round(max(received_ms - issued_ms, 0.0), 1)
     allowance_ms = ctx.protocol.network_allowance_ms
-    late = not client_timed_out and server_ms is not None and server_ms > trial.deadline_ms + allowance_ms
+    # a repeat's deadline runs from the trial's first showing: a reload buys no time
+    since_first_ms = None if first_ms is None else received_ms - first_ms
+    late = (
+        not client_timed_out
+        and since_first_ms is not None
+        and since_first_ms > trial.deadline_ms + allowance_ms
+    )
     timed_out = client_timed_out or late
     try:
         row = dataclasses.replace(
@@ -293,15 +310,33 @@ def answer(ctx: StepContext, body: AnswerIn) -> Handled:
 
 
 def resume(ctx: StepContext, step: PassiveStep, _: StopHunt | None) -> Progress | None:
-    """The page reloaded: a trial shown and not answered is stored as interrupted, then `on_interrupt`."""
-    if ctx.progress.issued is None:
+    """The page reloaded: a trial shown and not answered is stored as interrupted, then `on_interrupt`; a
+    repeat whose deadline (from its first showing) has passed is stored timed out and skipped."""
+    progress = ctx.progress
+    if progress.issued is None:
         return None
     key, trial = draw(ctx, step)
     row = record(ctx, step, trial, None, None, False, interrupted=True)
     ctx.store.add_passive_trial(
-        ctx.progress.session_id, dataclasses.replace(row, draw=key), issued_at=utc(ctx.progress.issued_at_ms)
+        progress.session_id, dataclasses.replace(row, draw=key), issued_at=utc(progress.issued_at_ms)
     )
-    return ctx.progress.interrupted(ctx.protocol.on_interrupt, step.n_trials)
+    after = progress.interrupted(ctx.protocol.on_interrupt, step.n_trials)
+    first_ms = shown_at_ms(progress)
+    if after.step != progress.step or after.trial != progress.trial or first_ms is None:
+        return after  # skipped
+    now_ms = ctx.now_ms()
+    if now_ms - first_ms < trial.deadline_ms:
+        return after  # repeated, with what is left of its deadline
+    timed_out = after.replace(issued=after.trial_id(), issued_at_ms=now_ms)
+    late_ctx = dataclasses.replace(ctx, progress=timed_out)
+    row = record(late_ctx, step, trial, None, None, True)
+    ctx.store.add_passive_trial(
+        progress.session_id,
+        dataclasses.replace(row, draw=key, server_ms=round(now_ms - first_ms, 1)),
+        issued_at=utc(first_ms),
+        received_at=utc(now_ms),
+    )
+    return timed_out.next_trial(step.n_trials)
 
 
 KIND = StepKind(

@@ -51,6 +51,11 @@ def test_the_shipped_protocols_follow_the_paper_and_the_demo_is_short():
         ),
         (lambda d: d.update(groups=[]), "groups"),
         (lambda d: d.update(assignment="alphabetical"), "assignment"),
+        (
+            lambda d: d.update(max_interruptions=-1),
+            "max_interruptions: Input should be greater than or equal to 0",
+        ),
+        (lambda d: d.update(max_interruptions="many"), "max_interruptions: Input should be a valid integer"),
         (lambda d: d["groups"].append(dict(d["groups"][0])), "group names must differ"),
     ],
 )
@@ -60,6 +65,11 @@ def test_a_bad_protocol_is_refused_naming_the_field(change, message):
     with pytest.raises(ProtocolError, match=message) as info:
         parse_protocol(doc, "mine.json")
     assert str(info.value).startswith("mine.json: ")
+
+
+def test_the_interruptions_before_the_export_warns_default_to_three():
+    assert load_protocol("paper").max_interruptions == load_protocol("demo").max_interruptions == 3
+    assert parse_protocol(demo() | {"max_interruptions": 0}).max_interruptions == 0
 
 
 def test_yaml_is_read_too_and_unknown_files_say_what_is_shipped(tmp_path):

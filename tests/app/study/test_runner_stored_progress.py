@@ -1,8 +1,11 @@
 """What the runner stores and answers is what it stored and answered before its split into step kinds and a
 typed progress record: a scripted walk of four participants (tests/app/study/runner_walk.py) gives, call for
 call, the progress rows, responses, passive trials and events recorded from the runner as it was
-(`data/walk_before_the_split.txt`), on SQLite and on PostgreSQL. The one difference allowed: a progress key
-whose value is null may now be left out (`issued_at_ms`), which every runner reads the same."""
+(`data/walk_before_the_split.txt`), on SQLite and on PostgreSQL. The differences allowed: a progress key
+whose value is null may now be left out (`issued_at_ms`), which every runner reads the same, and the newer
+optional key `shown_at_ms` (a passive trial's first showing), which runners before it ignore. Re-recorded
+since, on purpose: the repeat of the interrupted passive trial (the `next` answer of line 21 and its row
+in line 324) now shows the first attempt's pair, with what is left of its deadline."""
 
 from __future__ import annotations
 
@@ -37,7 +40,9 @@ def _without_nulls(line: str) -> str:
     if what != "progress":
         return line
     document = {
-        k: v for k, v in json.loads(value).items() if v is not None or k in ("issued", "running_episode")
+        k: v
+        for k, v in json.loads(value).items()
+        if (v is not None or k in ("issued", "running_episode")) and k != "shown_at_ms"
     }
     return f"{what} {json.dumps(document, sort_keys=True)}"
 

@@ -70,10 +70,11 @@ def test_the_passive_task_stores_each_trial_once_and_resumes_after_a_reload(clie
     view = client.post("/api/study/demo/resume").json()
     assert view["trial"] == 2  # the demo repeats an interrupted trial
     repeat = client.post("/api/study/demo/passive/next").json()
-    # repeated with a fresh pair (no unlimited viewing of one pair by reloading), of the same design cell
-    assert (repeat["left"], repeat["right"]) != (shown["left"], shown["right"]) and repeat["id"] != shown[
+    # repeated with the very pair shown before (a reload adds no evidence), and no more time than was left
+    assert (repeat["left"], repeat["right"]) == (shown["left"], shown["right"]) and repeat["id"] != shown[
         "id"
     ]
+    assert repeat["deadline_ms"] <= shown["deadline_ms"]
     store = client.app.state.store
     session_id = store.list_participants("demo")[0].progress["session_id"]
     trials = store.passive_trials(session_id)
@@ -91,7 +92,7 @@ def test_the_passive_task_stores_each_trial_once_and_resumes_after_a_reload(clie
         trials[2].block,
         trials[2].trial,
     )
-    assert answered.correct_side == trials[2].correct_side and answered.draw != trials[2].draw
+    assert answered.correct_side == trials[2].correct_side and answered.draw == trials[2].draw
 
 
 def test_a_test_block_gives_no_feedback_and_never_the_correct_side(client):
