@@ -154,22 +154,33 @@ class Hunt:
                 self.keyboard.press(0, 0)
 
     def reveal(self, label: str) -> None:
-        target = self.labels.target_id(label)
-        if target is None:
-            self.message = "That object is not in view."
-            return
-        self.keyboard.decide(Observe(target))
+        target = self._within_reach(label)
+        if target is not None:
+            self.keyboard.decide(Observe(target))
 
     def classify(self, label: str, value: str) -> None:
-        target = self.labels.target_id(label)
-        if target is None:
-            self.message = "That object is not in view."
-            return
         if value not in self.episode.scenario.model.class_variable.values:
             raise ValueError(
                 f"class must be one of {list(self.episode.scenario.model.class_variable.values)}"
             )
-        self.keyboard.decide(Classify(target, value))
+        target = self._within_reach(label)
+        if target is not None:
+            self.keyboard.decide(Classify(target, value))
+
+    def _within_reach(self, label: str) -> str | None:
+        """The target behind `label` if it is within reach now, else None with the reason on the HUD (and
+        no decision: nothing is stored). Within reach is the sim's own S_I: the inspection sector with line
+        of sight from the current pose (`Observation.in_active`). The sim checks a reveal so at its step,
+        but a classification only needs a target seen once; the participant's rules (the page and the
+        instructions) allow only the object in reach, so a classification from afar is refused here."""
+        target = self.labels.target_id(label)
+        if target is None:
+            self.message = "That object is not in view."
+            return None
+        if target not in {v.id for v in self.obs.in_active()}:
+            self.message = REFUSALS["not_in_active_view"]
+            return None
+        return target
 
     # -- time ------------------------------------------------------------------------------------------
     def attach(self, client: viser.ClientHandle, start_at: Callable[[float], float] | None = None) -> None:
