@@ -1,6 +1,6 @@
 """Study protocols: what a participant goes through, as a JSON (or YAML) file, checked when it is loaded.
 
-    {"format": "treasurehunt-protocol/1", "id": "paper", "name": "...",
+    {"format": "treasurehunt-protocol/1", "id": "paper", "name": "...", "display_name": "...",
      "groups": [{"name": "moderate", "passive_test_deadline_ms": 750}, ...],
      "assignment": "balanced" | "random",       # how a new participant gets a group
      "assignment_timeout_s": 3600,               # balanced: who counts (below)
@@ -29,6 +29,10 @@ app.study.steps.done. A step's `scenario` is a shipped scenario's name or alias 
 comes from a browser and runs on the server). Any error is a `ProtocolError` naming the file and the field
 (`steps.3.trials: ...`), never quoting the file's content.
 
+`name` is the experimenter's (the protocol's own title, which may state the hypothesis): participants never
+see it. `display_name` is what they see: a study made from the protocol is named with it unless the
+experimenter names the study (`POST /api/studies` `name`), and the study's name heads the participant's
+page (default "Online study").
 `assignment_timeout_s`: the balanced assignment counts, per group, the participants
 who finished or whose progress changed within this many seconds (excluded and deleted ones never).
 `on_repeat_pid`: a second entry with a recruitment id the study has seen resumes that participant (the
@@ -59,6 +63,7 @@ from app.study.steps.registry import KINDS, Step
 FORMAT = "treasurehunt-protocol/1"
 SHIPPED = ("paper", "demo")  # protocol files in app/study/protocols/
 STEP_KINDS = tuple(KINDS)
+DEFAULT_DISPLAY_NAME = "Online study"
 DEFAULT_MAX_INTERRUPTIONS = 3  # a connection may fail once or twice in a session without a warning
 
 
@@ -92,6 +97,8 @@ class Protocol(Model):
     format: Literal["treasurehunt-protocol/1"]
     id: str = Field(pattern=r"^[a-z0-9][a-z0-9-]{0,63}$")
     name: str = Field(min_length=1, max_length=200)
+    # what participants read in the page's header; never the name above, which may state the hypothesis
+    display_name: str = Field(default=DEFAULT_DISPLAY_NAME, min_length=1, max_length=80)
     groups: tuple[Group, ...] = Field(min_length=1, max_length=20)
     assignment: Literal["balanced", "random"] = "balanced"
     assignment_timeout_s: int = Field(default=3600, gt=0, le=30 * 86_400)

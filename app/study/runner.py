@@ -71,6 +71,7 @@ class StudyRunner:
         self._store = store
         self._worker_id = worker_id  # this process's name (settings.worker_id): whose hunts it may recover
         self._protocols: dict[str, Protocol] = {}
+        self._names: dict[str, str] = {}  # study id -> its name (a study is never renamed)
         self._locks: dict[str, threading.Lock] = {}
         self._locks_guard = threading.Lock()
 
@@ -82,6 +83,14 @@ class StudyRunner:
             study = self._store.get_study(study_id)
             cached = parse_protocol(study.protocol, f"study {study_id}")
             self._protocols[study_id] = cached
+        return cached
+
+    def study_name(self, study_id: str) -> str:
+        """The study's name: what its participants read in the page's header (never the protocol's name,
+        which may state the hypothesis)."""
+        cached = self._names.get(study_id)
+        if cached is None:
+            cached = self._names[study_id] = self._store.get_study(study_id).name
         return cached
 
     def _lock(self, participant_id: str) -> threading.Lock:
@@ -230,7 +239,7 @@ class StudyRunner:
         ctx = self._context(participant)
         protocol, i = ctx.protocol, ctx.progress.step
         base = {
-            "study": protocol.name,
+            "study": self.study_name(ctx.participant.study_id),
             "step": i,
             "n_steps": len(protocol.steps),
             "pilot": ctx.participant.pilot,

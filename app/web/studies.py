@@ -137,7 +137,7 @@ async def create_study(
                 422, f"protocol: give a shipped protocol's name ({', '.join(SHIPPED)}) or upload a file"
             )
         parsed = load_protocol(protocol)
-    name = name or parsed.name
+    name = name or parsed.display_name  # participants read it: never the protocol's own name
     if "\x00" in name:  # PostgreSQL's text cannot hold NUL; SQLite would keep it: refuse on both
         raise HTTPException(422, "name: must not contain a NUL character")
 
@@ -282,4 +282,4 @@ def ensure_demo_study(store: Store) -> None:
         store.get_study("demo")
     except UnknownStudy:
         protocol = load_protocol("demo")
-        store.create_study(protocol.name, protocol.to_document(), study_id="demo")
+        store.create_study(protocol.display_name, protocol.to_document(), study_id="demo")

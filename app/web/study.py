@@ -173,7 +173,7 @@ async def study_info(request: Request, store: StoreDep, runner: RunnerDep, study
     consent = protocol.steps[0]
     assert isinstance(consent, ConsentStep)  # the protocol's first step, always
     return {
-        "name": protocol.name,
+        "name": study.name,  # the study's display name: never the protocol's, which may state the hypothesis
         "open": study.is_open,
         "entered": entered,
         "experimenter": is_admin(request),  # may preview it in pilot mode (?pilot=1)

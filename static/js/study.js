@@ -104,6 +104,13 @@ function show(...children) {
   screen.hidden = false;
   screen.replaceChildren(...children);
 }
+function setStudyName(name) {
+  // the study's display name (never the protocol's own, which may state the hypothesis); a long one ends
+  // in an ellipsis (CSS), in full on hover
+  const brand = document.getElementById("study-name");
+  brand.textContent = name;
+  brand.title = name;
+}
 function progress(view) {
   // the progress bar: the parts done of the protocol's steps; the end page says "complete", not "part 7 of 7"
   const done = view.kind === "done";
@@ -114,7 +121,7 @@ function progress(view) {
     bar.value = done ? view.n_steps : Math.min(view.step, view.n_steps);
     bar.hidden = false;
   }
-  if (view.study) document.getElementById("study-name").textContent = view.study;
+  if (view.study) setStudyName(view.study);
   document.getElementById("pilot-banner").hidden = !view.pilot;
 }
 function waitKey(keys) {
@@ -164,7 +171,7 @@ async function main() {
   let info;
   try { info = await api(""); }
   catch (e) { return show(el("h1", { textContent: "No such study" }), el("p", { className: "muted", textContent: e.message })); }
-  document.getElementById("study-name").textContent = info.name;
+  setStudyName(info.name);
   if (info.entered) {
     await flushQueue();
     return render(await api("/resume", {}));

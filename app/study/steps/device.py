@@ -87,7 +87,14 @@ def problems_of(step: DeviceStep, report: DeviceIn) -> tuple[bool, list[str]]:
     if not report.key:
         problems.append("no key press reached the page")
     if software and step.software_webgl == "problem":
-        problems.append(f"the 3D view is drawn without a graphics card ({renderer or 'no WebGL renderer'})")
+        # plain words for the participant; the renderer string itself is kept in the stored report
+        problems.append(
+            "this browser draws the 3D view without a graphics card, so the hunt may stutter: if you can, "
+            "turn on hardware acceleration in the browser's settings or use another browser"
+            if renderer
+            else "this browser cannot draw the 3D view (WebGL is off or missing): if you can, turn it on "
+            "or use another browser"
+        )
     if report.width_px < step.min_width_px or report.height_px < step.min_height_px:
         problems.append(
             f"the window is {report.width_px}×{report.height_px} px; the study needs at least "

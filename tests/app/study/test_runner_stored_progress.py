@@ -5,7 +5,8 @@ call, the progress rows, responses, passive trials and events recorded from the 
 whose value is null may now be left out (`issued_at_ms`), which every runner reads the same, and the newer
 optional key `shown_at_ms` (a passive trial's first showing), which runners before it ignore. Re-recorded
 since, on purpose: the repeat of the interrupted passive trial (the `next` answer of line 21 and its row
-in line 324) now shows the first attempt's pair, with what is left of its deadline."""
+in line 324) now shows the first attempt's pair, with what is left of its deadline; and the demo's
+instructions (lines 5, 122, 222, 320) now say that the practice is timed too."""
 
 from __future__ import annotations
 

@@ -220,3 +220,38 @@ def test_treasurehunt_fit_reads_a_participants_session_from_the_store_and_from_t
     assert (
         main(["fit", "passive", "session:" + "0" * 32, "--data-dir", str(data_dir), "--out", str(out)]) == 2
     )
+
+
+def test_the_participant_reads_the_study_s_display_name_never_the_protocol_s_name(client, admin_headers):
+    """The protocol's own name states the hypothesis: no answer a participant's page gets holds it."""
+    from app.study.protocol import load_protocol
+
+    paper = load_protocol("paper")
+    assert "satisficing" in paper.name  # what must not reach a participant
+    r = client.post("/api/studies", headers=admin_headers, data={"protocol": "paper", "study_id": "p1"})
+    assert r.status_code == 201 and r.json()["name"] == paper.display_name == "Treasure hunt games"
+    bodies = [client.get("/api/study/p1")]
+    assert bodies[0].json()["name"] == "Treasure hunt games"
+    bodies.append(client.post("/api/study/p1/enter", json={"pid": "P-NAME", "consent": True}))
+    bodies.append(client.get("/api/study/p1/view"))
+    assert bodies[-1].json()["study"] == "Treasure hunt games"
+    for body in bodies:
+        assert body.status_code == 200 and paper.name not in body.text and "satisficing" not in body.text
+    # a study the experimenter names is read by that name
+    client.post(
+        "/api/studies", headers=admin_headers, data={"protocol": "paper", "study_id": "p2", "name": "Games"}
+    )
+    assert client.get("/api/study/p2").json()["name"] == "Games"
+    # the demo a fresh server opens, likewise
+    demo = load_protocol("demo")
+    assert client.get("/api/study/demo").json()["name"] == demo.display_name != demo.name
+
+
+def test_the_paper_s_instructions_say_the_practice_is_timed_too():
+    from app.study.protocol import load_protocol
+
+    for name in ("paper", "demo"):
+        protocol = load_protocol(name)
+        (first, *_) = [s for s in protocol.steps if s.kind == "instructions"]
+        (practice, *_) = [s for s in protocol.steps if s.kind == "passive" and s.phase == "training"]
+        assert "the practice too" in first.text and f"{practice.deadline_ms // 1000} seconds" in first.text

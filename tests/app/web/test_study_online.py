@@ -63,11 +63,14 @@ def test_the_device_step_judges_the_renderer_itself_and_stores_every_check_stamp
     assert r.status_code == 200
     answer = r.json()
     assert answer["verdict"] == "warn" and "without a graphics card" in answer["problems"][0]
+    # in plain words: no renderer string on the participant's page (the stored report keeps it)
+    assert "SwiftShader" not in answer["problems"][0] and "hardware acceleration" in answer["problems"][0]
     assert answer["view"]["kind"] == "instructions"  # warn: shown, then on
     store = client.app.state.store
     (p,) = store.list_participants("demo")
     (event,) = store.participant_events(participant_id=p.id)
     assert event.kind == "device" and event.step == 1 and event.data["software"] is True
+    assert "SwiftShader" in event.data["renderer"]
     assert event.data["width_px"] == 1280 and event.data["fps"] == 60.0 and event.data["verdict"] == "warn"
     assert before <= event.created_at <= datetime.now(UTC)  # the server's clock
     assert device(client).status_code == 409  # the step is passed: a second report is not current
@@ -79,7 +82,7 @@ def test_the_device_step_judges_the_renderer_itself_and_stores_every_check_stamp
         ({"width_px": 640, "height_px": 480}, "the window is 640×480 px"),
         ({"fps": 6.5}, "draws 6 frames a second"),
         ({"key": None}, "no key press"),
-        ({"renderer": None}, "no WebGL renderer"),
+        ({"renderer": None}, "cannot draw the 3D view"),
         ({"renderer": "llvmpipe (LLVM 15.0.6, 256 bits)"}, "without a graphics card"),
     ],
 )

@@ -26,7 +26,8 @@ def test_each_threshold_names_what_failed():
     assert software
     assert problems == [
         "no key press reached the page",
-        "the 3D view is drawn without a graphics card (Google SwiftShader)",
+        "this browser draws the 3D view without a graphics card, so the hunt may stutter: if you can, "
+        "turn on hardware acceleration in the browser's settings or use another browser",
         "the window is 640×800 px; the study needs at least 800×600",
         "the page draws 10 frames a second; the study needs 20",
     ]
@@ -34,6 +35,9 @@ def test_each_threshold_names_what_failed():
 
 def test_no_renderer_counts_as_software_and_a_step_may_accept_software_webgl():
     software, problems = problems_of(STEP, DeviceIn(**GOOD | {"renderer": None}))
-    assert software and problems == ["the 3D view is drawn without a graphics card (no WebGL renderer)"]
+    assert software and problems == [
+        "this browser cannot draw the 3D view (WebGL is off or missing): if you can, turn it on or use "
+        "another browser"
+    ]
     fine = STEP.model_copy(update={"software_webgl": "fine"})
     assert problems_of(fine, DeviceIn(**GOOD | {"renderer": "llvmpipe (LLVM 15)"})) == (True, [])
