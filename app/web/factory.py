@@ -146,6 +146,9 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
     @app.websocket("/ws/viser/{scene_id}")
     async def viser_socket(websocket: WebSocket, scene_id: str) -> None:
         async def resolve(sid: str, ws: WebSocket) -> int | None:
+            run = get_runs(ws).get(sid)
+            if run is None or not runs.may_watch(ws, run):  # a replay: the experimenter's only
+                return None
             return get_runs(ws).viser_port(sid)
 
         await relay_viser(websocket, scene_id, resolve, settings.allowed_origins, OBSERVER_VIEW)

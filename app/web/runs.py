@@ -22,7 +22,10 @@ commands get 403 (on the websocket an error message). Runs started without the e
 anonymous: limited per client (the address the server sees) and stored apart (session source `anonymous`).
 
 Replaying a stored session (`replay_session`) reads stored data, so it needs the experimenter token;
-robot strategies may run beside the replayed episodes, on the same world and seed.
+robot strategies may run beside the replayed episodes, on the same world and seed. A replay shows a
+participant's hunt, so watching it needs the token too, not just its run id: `GET /api/runs/{id}` (401
+without the token, 403 with a wrong one), `WS /ws/runs/{id}` (closed 4401) and its view's
+`WS /ws/viser/{id}` (closed 4404, as for a run that does not exist) (`may_watch`).
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ from starlette.websockets import WebSocketDisconnect
 
 from app.live.manager import RunManager, TooManyRuns
 from app.live.watch import SPEEDS, WatchRun
-from app.web.auth import is_admin
+from app.web.auth import is_admin, require_admin
 from app.web.deps import RunsDep, SettingsDep, StoreDep, UploadsDep
 from app.web.errors import ERROR_RESPONSES
 from app.web.origin import refuse_cross_origin
@@ -248,6 +251,16 @@ def _require_control(request: Request, runs: RunManager, run_id: str, token: str
         )
 
 
+def is_replay(run: WatchRun) -> bool:
+    """A replay of a stored session: a participant's hunt, which only the experimenter may watch."""
+    return "replay_of" in run.spec.meta
+
+
+def may_watch(conn: HTTPConnection, run: WatchRun) -> bool:
+    """Anyone with a run's id may watch it, except a replay of a stored session: the experimenter only."""
+    return not is_replay(run) or is_admin(conn)
+
+
 def _run_info(run: WatchRun) -> dict[str, Any]:
     status = dict(run.snapshot())
     status.pop("series", None)
@@ -357,12 +370,15 @@ async def start_run(
 
 @router.get("/api/runs", response_model=list[RunOut])
 def list_runs(runs: RunsDep) -> list[dict[str, Any]]:
-    return [_run_info(r) for r in runs.runs() if "replay_of" not in r.spec.meta]
+    return [_run_info(r) for r in runs.runs() if not is_replay(r)]
 
 
 @router.get("/api/runs/{run_id}", response_model=RunOut)
-def get_run(runs: RunsDep, run_id: str) -> dict[str, Any]:
-    return _run_info(_run_or_404(runs, run_id))
+def get_run(request: Request, runs: RunsDep, run_id: str) -> dict[str, Any]:
+    run = _run_or_404(runs, run_id)
+    if is_replay(run):
+        require_admin(request)  # a participant's hunt: its run id alone is not enough
+    return _run_info(run)
 
 
 @router.post("/api/runs/{run_id}/commands", status_code=202, response_model=AcceptedOut)
@@ -403,6 +419,9 @@ async def run_socket(websocket: WebSocket, run_id: str, settings: SettingsDep, r
     run = runs.get(run_id)
     if run is None:
         await websocket.close(code=4404, reason=f"no live run {run_id!r}")
+        return
+    if not may_watch(websocket, run):
+        await websocket.close(code=4401, reason="a replay of a stored session needs the experimenter token")
         return
     await websocket.accept()
     controls = is_admin(websocket)  # the experimenter's cookie; else a control message with the token

@@ -71,7 +71,7 @@ def run_to_the_end(client, body, headers=None):
     assert r.status_code == 201, r.text
     run_id = r.json()["run_id"]
     deadline = time.monotonic() + 120
-    while (status := client.get(f"/api/runs/{run_id}").json())["state"] != "finished":
+    while (status := client.get(f"/api/runs/{run_id}", headers=headers).json())["state"] != "finished":
         assert time.monotonic() < deadline, status
         time.sleep(0.1)
     return status
