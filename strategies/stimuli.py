@@ -243,7 +243,8 @@ def draw_trial(
     rng: np.random.Generator,
 ) -> PassiveTrial:
     """One trial of a given design cell (the treasure's side): a fresh (treasure, other) pair from `rng`.
-    The study runner draws each trial, and each repeat of an interrupted one, from a generator of its own."""
+    The study runner draws each trial from a generator of its own, and a repeat of an interrupted trial
+    from the same one (the same pair: a reload adds no evidence)."""
     treasure, other = _draw_pairs(table, 1, rng)
     left, right = (treasure[0], other[0]) if left_is_treasure else (other[0], treasure[0])
     return PassiveTrial(
