@@ -5,13 +5,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.store.base import StoreBase, dialect_insert
-from app.store.models import ParticipantRow, PassiveTrialRow, utcnow
-from app.store.records import NoPassiveLog, PassiveTrialRecord
+from app.store.base import StoreBase, dialect_insert, json_value
+from app.store.models import ParticipantRow, PassiveTrialRow, SessionRow, utcnow
+from app.store.people import set_participant
+from app.store.records import NoPassiveLog, PassiveTrialRecord, UnknownSession
 from sim.passive_log import PassiveLog, passive_header
 
 
@@ -27,44 +29,31 @@ class PassiveTrials(StoreBase):
         """Store the trial; True if it is new, False if its id was stored before (then nothing changes).
         A known id in another session is a `ValueError`. `issued_at` / `received_at`: the server's clock
         when it issued the trial and when the answer came (the record's `server_ms` is their interval)."""
-        values = {
-            "id": trial.id,
-            "session_id": session_id,
-            "phase": trial.phase,
-            "block": trial.block,
-            "trial": trial.trial,
-            "left_cues": list(trial.left_cues),
-            "right_cues": list(trial.right_cues),
-            "correct_side": trial.correct_side,
-            "response": trial.response,
-            "rt_ms": trial.rt_ms,
-            "deadline_ms": trial.deadline_ms,
-            "timed_out": trial.timed_out,
-            "feedback": trial.feedback,
-            "interrupted": trial.interrupted,
-            "created_at": utcnow(),
-            "draw": trial.draw,
-            "issued_at": issued_at,
-            "received_at": received_at,
-            "server_ms": trial.server_ms,
-            "late": trial.late,
-            "rt_flag": trial.rt_flag,
-            "client_response": trial.client_response,
-        }
         with self._tx(write=True) as s:
-            self._session_row(s, session_id)
-            stmt = (
-                dialect_insert(s, PassiveTrialRow)
-                .values(**values)
-                .on_conflict_do_nothing(index_elements=["id"])
-            )
-            # rowcount of an INSERT is kept only on request; 0 means the id was there
-            if s.execute(stmt, execution_options={"preserve_rowcount": True}).rowcount == 1:
-                return True
-            owner = s.scalar(select(PassiveTrialRow.session_id).where(PassiveTrialRow.id == trial.id))
-        if owner != session_id:
-            raise ValueError(f"trial id {trial.id!r} is already stored for session {owner}")
-        return False
+            return _insert_trial(s, session_id, trial, issued_at, received_at)
+
+    def answer_passive_trial(
+        self,
+        session_id: str,
+        trial: PassiveTrialRecord,
+        *,
+        participant_id: str,
+        progress: Any,
+        finished: bool = False,
+        issued_at: datetime | None = None,
+        received_at: datetime | None = None,
+    ) -> bool:
+        """Store the trial and the participant's progress past it (and, `finished`, the participant and
+        session finished) in one transaction: a crash stores both or neither, so a trial answered is never
+        left current to be issued and answered again. True if the trial is new, as `add_passive_trial`."""
+        progress = json_value(progress, "progress")
+        with self._tx(write=True) as s:
+            new = _insert_trial(s, session_id, trial, issued_at, received_at)
+            set_participant(s, participant_id, progress=progress, finished=finished)
+            if finished:
+                row = self._session_row(s, session_id)
+                row.finished_at = row.finished_at or utcnow()
+            return new
 
     def passive_trials(self, session_id: str) -> list[PassiveTrialRecord]:
         """The session's trials by block, trial and time stored."""
@@ -105,6 +94,50 @@ class PassiveTrials(StoreBase):
                     session_id, f"trial {t.id!r} has {len(t.left_cues)} cues, the header names {n_cues}"
                 )
         return PassiveLog(header, tuple(trials), source=f"session {session_id}")
+
+
+def _insert_trial(
+    s: Session,
+    session_id: str,
+    trial: PassiveTrialRecord,
+    issued_at: datetime | None,
+    received_at: datetime | None,
+) -> bool:
+    """Insert the trial in the caller's transaction; False if its id was stored before (for this session)."""
+    values = {
+        "id": trial.id,
+        "session_id": session_id,
+        "phase": trial.phase,
+        "block": trial.block,
+        "trial": trial.trial,
+        "left_cues": list(trial.left_cues),
+        "right_cues": list(trial.right_cues),
+        "correct_side": trial.correct_side,
+        "response": trial.response,
+        "rt_ms": trial.rt_ms,
+        "deadline_ms": trial.deadline_ms,
+        "timed_out": trial.timed_out,
+        "feedback": trial.feedback,
+        "interrupted": trial.interrupted,
+        "created_at": utcnow(),
+        "draw": trial.draw,
+        "issued_at": issued_at,
+        "received_at": received_at,
+        "server_ms": trial.server_ms,
+        "late": trial.late,
+        "rt_flag": trial.rt_flag,
+        "client_response": trial.client_response,
+    }
+    if not isinstance(session_id, str) or s.get(SessionRow, session_id) is None:
+        raise UnknownSession(session_id)
+    stmt = dialect_insert(s, PassiveTrialRow).values(**values).on_conflict_do_nothing(index_elements=["id"])
+    # rowcount of an INSERT is kept only on request; 0 means the id was there
+    if s.execute(stmt, execution_options={"preserve_rowcount": True}).rowcount == 1:
+        return True
+    owner = s.scalar(select(PassiveTrialRow.session_id).where(PassiveTrialRow.id == trial.id))
+    if owner != session_id:
+        raise ValueError(f"trial id {trial.id!r} is already stored for session {owner}")
+    return False
 
 
 def _trials(s: Session, session_id: str) -> list[PassiveTrialRecord]:

@@ -9,6 +9,7 @@ from datetime import datetime
 from typing import Any
 
 from sqlalchemy import delete, select
+from sqlalchemy.orm import Session
 
 from app.store.base import StoreBase, json_value
 from app.store.models import EVENT_KINDS, ParticipantEventRow, ParticipantRow, SessionRow, StudyRow, utcnow
@@ -124,16 +125,7 @@ class StudiesAndParticipants(StoreBase):
         (once). Arguments left at None are not changed. A new progress stamps `last_seen_at`."""
         progress = None if progress is None else json_value(progress, "progress")
         with self._tx(write=True) as s:
-            r = s.get(ParticipantRow, participant_id)
-            if r is None:
-                raise UnknownParticipant(participant_id)
-            if progress is not None:
-                r.progress = progress
-                r.last_seen_at = utcnow()
-            if token_hash is not None:
-                r.token_hash = token_hash
-            if finished and r.finished_at is None:
-                r.finished_at = utcnow()
+            set_participant(s, participant_id, progress=progress, token_hash=token_hash, finished=finished)
 
     def participant_by_pid(self, study_id: str, external_pid: str) -> Participant | None:
         """The study's first participant (deleted ones aside) who entered with this recruitment id."""
@@ -222,6 +214,22 @@ class StudiesAndParticipants(StoreBase):
                 stmt = stmt.where(ParticipantEventRow.kind == kind)
             stmt = stmt.order_by(ParticipantEventRow.created_at, ParticipantEventRow.id)
             return [_event(r) for r in s.scalars(stmt)]
+
+
+def set_participant(
+    s: Session, participant_id: str, *, progress: Any, token_hash: str | None = None, finished: bool = False
+) -> None:
+    """`update_participant`'s writes, in the caller's transaction (`progress`: checked JSON or None)."""
+    r = s.get(ParticipantRow, participant_id)
+    if r is None:
+        raise UnknownParticipant(participant_id)
+    if progress is not None:
+        r.progress = progress
+        r.last_seen_at = utcnow()
+    if token_hash is not None:
+        r.token_hash = token_hash
+    if finished and r.finished_at is None:
+        r.finished_at = utcnow()
 
 
 def _participant(r: ParticipantRow) -> Participant:

@@ -13,6 +13,7 @@
 | `running_worker` | str (optional) | the app process running it (settings.worker_id; "" for one process) |
 | `at` | [step, trial, ms] (optional) | when (step, trial) became current: the pacing's clock |
 | `notice` | str (optional) | why a hunt starts again, or one was skipped: `hunt_repeated`, `hunt_skipped` |
+| `notice_cause` | str (optional) | what cut it, when the page should say: `restart` (the server restarted) |
 
 Reading: every progress JSON a version of the runner wrote is read. An optional key may be absent or null
 (both read as "none"); a row entered before the secret draws holds `seed` and no `secret` (`secret` is
@@ -29,6 +30,8 @@ from typing import Any, Literal
 
 REQUIRED = ("session_id", "step", "trial", "attempt", "issued", "episode", "running_episode")
 NOTICES = ("hunt_repeated", "hunt_skipped")
+# a key of its own, not more notices: a runner that knows only NOTICES still reads the row (and says less)
+NOTICE_CAUSES = ("restart",)
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,7 @@ class Progress:
     running_worker: str | None = None
     at: tuple[int, int, float] | None = None
     notice: Literal["hunt_repeated", "hunt_skipped"] | None = None
+    notice_cause: Literal["restart"] | None = None
 
     @classmethod
     def from_json(cls, document: Mapping[str, Any]) -> Progress:
@@ -56,6 +60,9 @@ class Progress:
         notice = document.get("notice")
         if notice is not None and notice not in NOTICES:
             raise ValueError(f"progress: notice must be one of {NOTICES}, got {notice!r:.40}")
+        cause = document.get("notice_cause")
+        if cause is not None and cause not in NOTICE_CAUSES:
+            raise ValueError(f"progress: notice_cause must be one of {NOTICE_CAUSES}, got {cause!r:.40}")
         return cls(
             secret=document.get("secret"),
             session_id=document["session_id"],
@@ -69,6 +76,7 @@ class Progress:
             running_worker=document.get("running_worker"),
             at=None if not at else (at[0], at[1], at[2]),
             notice=notice,
+            notice_cause=cause,
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -88,6 +96,7 @@ class Progress:
             "running_worker": self.running_worker,
             "at": None if self.at is None else list(self.at),
             "notice": self.notice,
+            "notice_cause": self.notice_cause,
         }
         return document | {k: v for k, v in optional.items() if v is not None}
 

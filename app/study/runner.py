@@ -23,8 +23,10 @@
 What a step kind does is its module's (app/study/steps/<kind>.py, listed in app.study.steps.registry);
 the runner finds the participant, holds their lock, hands the kind a `StepContext` and stores the progress
 it returns (app.study.progress), after every change, so that a reload or a server restart resumes at the
-current trial. Hidden draws: app.study.draws. The server's clock (`_now_ms`, wall time: issue and receipt
-may be stamped by different app processes on one database) is read here and handed to the kinds.
+current trial; a passive trial's row is stored in the same transaction as the progress past it, so that
+a crash never leaves an answered trial current (to be answered twice). Hidden draws: app.study.draws.
+The server's clock (`_now_ms`, wall time: issue and receipt may be stamped by different app processes on
+one database) is read here and handed to the kinds.
 
 Participation: a second entry with a recruitment id (`pid`) already in the study resumes that participant
 (a new token; the old browser's is void) or is refused (`Refused`), as the protocol's `on_repeat_pid`
@@ -51,7 +53,7 @@ from app.study.progress import Progress
 from app.study.protocol import Protocol, parse_protocol
 from app.study.steps import active, attention, debrief, device, done, passive
 from app.study.steps.active import CRASH_END_REASON, ActiveTrialSpec
-from app.study.steps.base import Action, Handled, In, StepContext, StopHunt
+from app.study.steps.base import Action, Handled, In, StepContext, StopHunt, TrialRow
 from app.study.steps.done import RECRUITMENT_PARAMS
 from app.study.steps.registry import KINDS
 
@@ -206,9 +208,21 @@ class StudyRunner:
         protocol = self.protocol(p.study_id)
         return StepContext(p, protocol, progress, self._store, _now_ms, self._worker_id, received_ms)
 
-    def _save(self, ctx: StepContext, progress: Progress) -> None:
+    def _save(self, ctx: StepContext, progress: Progress, row: TrialRow | None = None) -> None:
+        """Store the progress, and with it, in its transaction, the trial row a step's kind handed back."""
         progress = progress.stamped(_now_ms)
         finished = progress.step >= len(ctx.protocol.steps)
+        if row is not None:
+            self._store.answer_passive_trial(
+                row.session_id,
+                row.record,
+                participant_id=ctx.participant.id,
+                progress=progress.to_json(),
+                finished=finished,
+                issued_at=row.issued_at,
+                received_at=row.received_at,
+            )
+            return
         self._store.update_participant(ctx.participant.id, progress=progress.to_json(), finished=finished)
         if finished:
             self._store.finish_session(progress.session_id)
@@ -222,9 +236,9 @@ class StudyRunner:
                 return
             step = ctx.protocol.steps[ctx.progress.step]
             resume = KINDS[step.kind].resume
-            progress = resume(ctx, step, stop_active) if resume is not None else None
-            if progress is not None:
-                self._save(ctx, progress)
+            handled = resume(ctx, step, stop_active) if resume is not None else None
+            if handled is not None and handled.progress is not None:
+                self._save(ctx, handled.progress, handled.row)
 
     def view(self, participant: Participant) -> dict[str, Any]:
         ctx = self._context(participant)
@@ -252,7 +266,7 @@ class StudyRunner:
             ctx = self._context(participant, received_ms)
             handled: Handled = action.handle(ctx, body)
             if handled.progress is not None:
-                self._save(ctx, handled.progress)
+                self._save(ctx, handled.progress, handled.row)
             if action.response is not None and not action.with_view:
                 return dict(handled.response or {})
             view = self.view(participant)

@@ -24,7 +24,8 @@ A hunt's life, as the runner's calls (each under the participant's lock):
 | `active_done` | `ended` | its episode ended (time up or all classified): the next trial |
 | `resume` | `resume` | the page reloaded while it ran: stopped (its log ends `stopped`), `on_interrupt` |
 | `hunt_lost` | `lost` | the process running it died and its log was ended: `on_interrupt` |
-| `recover_after_crash` | `recover` | this process died while it ran: its log ends `crashed`, `on_interrupt` |
+| `recover_after_crash` | `recover` | this process died while it ran: log ends `crashed`, `on_interrupt`; |
+|  |  | the next start page says the server restarted |
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from pydantic import Field, model_validator
 from app.study.draws import seed
 from app.study.progress import Progress
 from app.study.steps.base import (
+    Handled,
     Model,
     StepContext,
     StepKind,
@@ -58,6 +60,13 @@ NOTICES = {
     "server restarted). It starts again from the beginning, in a new room; what you did before is kept.",
     "hunt_skipped": "Your last hunt was interrupted (the page reloaded, the connection broke or the "
     "server restarted). What you did is kept, and the study goes on with the next part.",
+}
+# the same, when the server's restart cut the hunt (`notice_cause` restart): the page says why
+RESTART_NOTICES = {
+    "hunt_repeated": "The server restarted while your last hunt was running, so it was cut. It starts "
+    "again from the beginning, in a new room; what you did before is kept.",
+    "hunt_skipped": "The server restarted while your last hunt was running, so it was cut. What you did "
+    "is kept, and the study goes on with the next part.",
 }
 CONDITION_LABELS = {
     "none": "No pressure: take the time you need.",
@@ -237,8 +246,16 @@ def view(ctx: StepContext, step: ActiveStep) -> dict[str, Any]:
         "running": ctx.progress.running_episode is not None,
         "duration_text": duration_text(horizon_s),
         "fullscreen": step.fullscreen,
-        "notice": NOTICES.get(ctx.progress.notice) if ctx.progress.notice else None,
+        "notice": notice_text(ctx.progress),
     }
+
+
+def notice_text(progress: Progress) -> str | None:
+    """Why this hunt starts again, or why one was skipped, as the start page says it."""
+    if progress.notice is None:
+        return None
+    texts = RESTART_NOTICES if progress.notice_cause == "restart" else NOTICES
+    return texts[progress.notice]
 
 
 def start(ctx: StepContext) -> tuple[Progress | None, ActiveTrialSpec]:
@@ -250,7 +267,7 @@ def start(ctx: StepContext) -> tuple[Progress | None, ActiveTrialSpec]:
         return None, hunt
     # the process whose restart recovers it: its worker id
     running = ctx.progress.replace(
-        running_episode=ctx.progress.episode, notice=None, running_worker=ctx.worker_id
+        running_episode=ctx.progress.episode, notice=None, notice_cause=None, running_worker=ctx.worker_id
     )
     return running, hunt
 
@@ -271,7 +288,7 @@ def interrupted(ctx: StepContext, step: ActiveStep) -> Progress:
     on_interrupt = ctx.protocol.on_interrupt
     cut = ctx.progress.replace(running_episode=None, running_worker=None, episode=ctx.progress.episode + 1)
     return cut.interrupted(on_interrupt, len(step.conditions)).replace(
-        notice="hunt_repeated" if on_interrupt == "repeat" else "hunt_skipped"
+        notice="hunt_repeated" if on_interrupt == "repeat" else "hunt_skipped", notice_cause=None
     )
 
 
@@ -282,7 +299,7 @@ def lost(ctx: StepContext, episode_index: int) -> Progress | None:
     return interrupted(ctx, ctx.current(ActiveStep))
 
 
-def resume(ctx: StepContext, step: ActiveStep, stop_hunt: StopHunt | None) -> Progress | None:
+def resume(ctx: StepContext, step: ActiveStep, stop_hunt: StopHunt | None) -> Handled | None:
     """The page (re)loaded: a running hunt is stopped here, or, when no process here runs it (another
     instance behind the proxy, or this one before a restart), its log is ended where it was cut."""
     index = ctx.progress.running_episode
@@ -291,7 +308,7 @@ def resume(ctx: StepContext, step: ActiveStep, stop_hunt: StopHunt | None) -> Pr
     stopped_here = bool(stop_hunt(ctx.participant.id)) if stop_hunt is not None else False
     if not stopped_here:
         ctx.store.end_open_episodes(ctx.progress.session_id, CRASH_END_REASON, [index])
-    return interrupted(ctx, step)
+    return Handled(interrupted(ctx, step))
 
 
 def recover(ctx: StepContext) -> Progress | None:
@@ -311,7 +328,11 @@ def recover(ctx: StepContext) -> Progress | None:
     if isinstance(step, ActiveStep):
         if reason is not None and reason not in (CRASH_END_REASON, "stopped"):
             return progress.next_trial(len(step.conditions))  # it had ended
-        return progress.interrupted(ctx.protocol.on_interrupt, len(step.conditions))
+        on_interrupt = ctx.protocol.on_interrupt
+        # the start page says why the hunt starts again (or was skipped): the server restarted
+        return progress.interrupted(on_interrupt, len(step.conditions)).replace(
+            notice="hunt_repeated" if on_interrupt == "repeat" else "hunt_skipped", notice_cause="restart"
+        )
     return progress
 
 

@@ -12,16 +12,19 @@ A step kind is one module, `app/study/steps/<kind>.py`, whose `KIND` (a `StepKin
 |  | model, its handler and its response model (app.web.study adds one route per action) |
 | `advance(ctx, step, trial)` | the page is done with the step or its item `trial` (`POST .../advance`) |
 | `resume(ctx, step, stop_hunt)` | the page (re)loaded at the step: what it cut is kept, repeated or skipped |
+|  | (a `Handled`, or None: nothing changes) |
 | `check(step)` | checks at load beyond the model (a shipped scenario, a start region): `StepProblem` |
 
 Handlers run under the participant's lock (app.study.runner) with a `StepContext` and return a `Handled`:
-the new progress (the runner stores it; None: nothing changed) and the response.
+the new progress (the runner stores it; None: nothing changed), the response, and a trial row the runner
+stores in the progress's own transaction.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from datetime import datetime
 from typing import TYPE_CHECKING, Any, Generic, Literal, Protocol, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -31,6 +34,7 @@ from app.study.progress import Progress
 
 if TYPE_CHECKING:
     from app.store import Participant, Store
+    from sim.passive_log import PassiveTrialRecord
 
 
 class Model(BaseModel):
@@ -123,11 +127,25 @@ class StepContext:
 
 
 @dataclass(frozen=True)
+class TrialRow:
+    """A passive trial to store with the progress that moves past it, in one transaction (the store's
+    `answer_passive_trial`): a crash between two writes would leave it stored and still current, to be
+    issued and answered again."""
+
+    session_id: str
+    record: PassiveTrialRecord
+    issued_at: datetime | None = None
+    received_at: datetime | None = None
+
+
+@dataclass(frozen=True)
 class Handled:
-    """What a handler did: the participant's new progress (None: unchanged) and its response."""
+    """What a handler did: the participant's new progress (None: unchanged), its response, and the trial
+    row stored with that progress (`TrialRow`; it needs a progress)."""
 
     progress: Progress | None = None
     response: Mapping[str, Any] | None = None
+    row: TrialRow | None = None
 
 
 B = TypeVar("B", bound=In | None)
@@ -164,7 +182,7 @@ class StepKind(Generic[S]):
     view_model: type[ViewOut]
     actions: tuple[Action[Any], ...] = ()
     advance: Callable[[StepContext, S, int | None], Progress] | None = None
-    resume: Callable[[StepContext, S, StopHunt | None], Progress | None] | None = None
+    resume: Callable[[StepContext, S, StopHunt | None], Handled | None] | None = None
     check: Callable[[S], None] | None = None
 
     @property

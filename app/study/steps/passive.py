@@ -36,8 +36,18 @@ from pydantic import Field, RootModel, model_validator
 
 from app.study.draws import draw_key, rng
 from app.study.errors import InvalidInput, NotCurrent
-from app.study.progress import Progress
-from app.study.steps.base import Action, Handled, In, Out, StepContext, StepKind, StepModel, StopHunt, ViewOut
+from app.study.steps.base import (
+    Action,
+    Handled,
+    In,
+    Out,
+    StepContext,
+    StepKind,
+    StepModel,
+    StopHunt,
+    TrialRow,
+    ViewOut,
+)
 from sim.passive_log import PassiveTrialRecord
 
 if TYPE_CHECKING:
@@ -283,25 +293,29 @@ def answer(ctx: StepContext, body: AnswerIn) -> Handled:
         )
     except ValueError as exc:  # the record names the field the page sent wrong
         raise InvalidInput(str(exc)) from None
-    ctx.store.add_passive_trial(
-        progress.session_id, row, issued_at=utc(issued_ms), received_at=utc(received_ms)
-    )
     return Handled(
         progress.next_trial(step.n_trials),
         {"stored": True, "duplicate": False, "timed_out": timed_out, **feedback(row)},
+        TrialRow(progress.session_id, row, issued_at=utc(issued_ms), received_at=utc(received_ms)),
     )
 
 
-def resume(ctx: StepContext, step: PassiveStep, _: StopHunt | None) -> Progress | None:
-    """The page reloaded: a trial shown and not answered is stored as interrupted, then `on_interrupt`."""
-    if ctx.progress.issued is None:
+def resume(ctx: StepContext, step: PassiveStep, _: StopHunt | None) -> Handled | None:
+    """The page reloaded: a trial shown and not answered is stored as interrupted, then `on_interrupt`.
+    One whose answer is stored already (by a server that stored the answer and its progress apart and
+    died between them) is passed: answered once, never issued again."""
+    progress = ctx.progress
+    if progress.issued is None:
         return None
+    stored = {t.id: t for t in ctx.store.passive_trials(progress.session_id)}.get(progress.issued)
+    if stored is not None and not stored.interrupted:
+        return Handled(progress.next_trial(step.n_trials))
     key, trial = draw(ctx, step)
     row = record(ctx, step, trial, None, None, False, interrupted=True)
-    ctx.store.add_passive_trial(
-        ctx.progress.session_id, dataclasses.replace(row, draw=key), issued_at=utc(ctx.progress.issued_at_ms)
+    return Handled(
+        progress.interrupted(ctx.protocol.on_interrupt, step.n_trials),
+        row=TrialRow(progress.session_id, dataclasses.replace(row, draw=key), utc(progress.issued_at_ms)),
     )
-    return ctx.progress.interrupted(ctx.protocol.on_interrupt, step.n_trials)
 
 
 KIND = StepKind(

@@ -16,6 +16,7 @@ from app.store import DuplicateImport, Store
 from app.study import runner as runner_module
 from app.study.protocol import load_protocol
 from app.study.runner import StudyRunner
+from app.study.steps.active import RESTART_NOTICES
 from app.web.factory import recover_after_crash
 from sim.log import MemoryLog
 from tests.app.store.helpers import run_lab1
@@ -80,8 +81,14 @@ def test_a_hunt_cut_by_a_crash_ends_crashed_and_is_repeated(db_url):
         assert (progress["running_episode"], progress["episode"], progress["trial"]) == (None, 1, 0)
         assert progress["attempt"] == 1  # the demo's on_interrupt: repeat
         assert runner.recover_after_crash() == []  # once only
+        # the start page says why the hunt starts again (it said nothing: notice None), after a reload too
+        p = store.get_participant(participant)
+        assert runner.view(p)["notice"] == RESTART_NOTICES["hunt_repeated"]
+        runner.resume(p)
+        assert runner.view(p)["notice"] == RESTART_NOTICES["hunt_repeated"]
         spec = runner.active_trial(store.get_participant(participant))
         assert spec.episode_index == 1
+        assert runner.view(p)["notice"] is None  # said once: the new hunt runs
         store.episode_sink(session, 1).close()  # the new episode can be stored
         # the other worker's hunt is untouched
         assert store.episode_end_reasons(other_session) == {0: None}

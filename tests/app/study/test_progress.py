@@ -73,6 +73,20 @@ STORED = {
         "at": [8, 0, 1800002820000.0],
         "notice": "hunt_repeated",
     },
+    "hunt cut by a restart": {
+        "secret": SECRET,
+        "session_id": "s1",
+        "step": 8,
+        "trial": 0,
+        "attempt": 1,
+        "issued": None,
+        "issued_at_ms": None,
+        "episode": 1,
+        "running_episode": None,
+        "at": [8, 0, 1800002820000.0],
+        "notice": "hunt_repeated",
+        "notice_cause": "restart",
+    },
     "before secrets": {
         "seed": 1234567890123,
         "session_id": "s0",
@@ -89,7 +103,7 @@ STORED = {
 def _read_alike(document: dict) -> dict:
     """What the old runner read of a progress JSON: every key by `.get`, so null and absent are alike."""
     keys = ("secret", "session_id", "step", "trial", "attempt", "issued", "issued_at_ms", "episode")
-    keys += ("running_episode", "running_worker", "at", "notice")
+    keys += ("running_episode", "running_worker", "at", "notice", "notice_cause")
     return {k: document.get(k) for k in keys}
 
 
@@ -127,6 +141,8 @@ def test_a_row_without_a_required_key_or_with_an_unknown_notice_is_refused_namin
         Progress.from_json(broken)
     with pytest.raises(ValueError, match="notice must be one of"):
         Progress.from_json(STORED["entered"] | {"notice": "party"})
+    with pytest.raises(ValueError, match="notice_cause must be one of"):
+        Progress.from_json(STORED["hunt cut"] | {"notice_cause": "party"})
 
 
 def test_moving_on_follows_the_protocol():

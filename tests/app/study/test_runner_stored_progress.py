@@ -1,8 +1,10 @@
 """What the runner stores and answers is what it stored and answered before its split into step kinds and a
 typed progress record: a scripted walk of four participants (tests/app/study/runner_walk.py) gives, call for
 call, the progress rows, responses, passive trials and events recorded from the runner as it was
-(`data/walk_before_the_split.txt`), on SQLite and on PostgreSQL. The one difference allowed: a progress key
-whose value is null may now be left out (`issued_at_ms`), which every runner reads the same."""
+(`data/walk_before_the_split.txt`), on SQLite and on PostgreSQL. The differences allowed: a progress key
+whose value is null may now be left out (`issued_at_ms`), which every runner reads the same; and the hunt a
+crash cut now says so on its start page (a `notice` with `notice_cause` restart in the recovered progress,
+that notice's text in the view after it: before, the page gave no reason)."""
 
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ from app.store import Store
 from app.study import runner as runner_module
 from app.study.protocol import load_protocol
 from app.study.runner import StudyRunner
+from app.study.steps.active import RESTART_NOTICES
 from tests.app.store.helpers import fresh_postgres_database, postgres_admin_url
 from tests.app.study.runner_walk import walk
 
@@ -42,12 +45,30 @@ def _without_nulls(line: str) -> str:
     return f"{what} {json.dumps(document, sort_keys=True)}"
 
 
+def _without_restart_notice(line: str) -> tuple[str, bool]:
+    """The line as the runner before wrote it if it is the recovery's progress or the view after it
+    (module docstring), and whether it was."""
+    what, _, value = line.partition(" ")
+    document = json.loads(value) if what in ("progress", "view") else None
+    if what == "progress" and document.get("notice_cause") == "restart":
+        del document["notice"], document["notice_cause"]
+    elif what == "view" and document.get("notice") == RESTART_NOTICES["hunt_repeated"]:
+        document["notice"] = None
+    else:
+        return line, False
+    return f"{what} {json.dumps(document, sort_keys=True)}", True
+
+
 def test_the_walk_stores_and_answers_what_the_runner_did_before(store):
     recorded = RECORDED.read_text(encoding="utf-8").splitlines()
     now = walk(store, runner_module)
     assert len(now) == len(recorded)
+    told = []
     for i, (line, before) in enumerate(zip(now, recorded, strict=True)):
+        line, restart = _without_restart_notice(line)
+        told += [i + 1] if restart else []
         assert _without_nulls(line) == _without_nulls(before), f"line {i + 1} of {RECORDED.name}"
+    assert len(told) == 2 and recorded[told[0]].startswith("recovered")  # the progress, then the view
 
 
 def test_rows_as_the_runner_before_stored_them_resume(store):

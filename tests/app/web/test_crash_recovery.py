@@ -57,6 +57,9 @@ def test_a_kill_9_leaves_nothing_open_and_the_participant_carries_on(tmp_path):
             served.start()
             view = client.get("/api/study/demo/view").json()
             assert view["kind"] == "active" and view["running"] is False and view["trial"] == 0  # repeated
+            # the start page says why the hunt starts again (it was None), and still does after a reload
+            assert "server restarted" in view["notice"] and "starts again" in view["notice"]
+            assert client.post("/api/study/demo/resume").json()["notice"] == view["notice"]
             r = client.post("/api/study/demo/active/start", json={})
             assert r.status_code == 200, r.text  # was 500: "session … already has an episode 0"
         # the watch run was anonymous: listed apart from the lab's sessions (source=all shows both)
