@@ -1,8 +1,12 @@
 """The Origin check: does a browser's request come from this app? One rule, `same_origin`, asked twice.
 
 The rule: an origin (`scheme://host[:port]`) is this app's when it is listed in `allowed_origins` (a proxy's
-public origin: TREASUREHUNT_ALLOWED_ORIGINS) or its `host[:port]` is the `Host` the request was sent to.
-The scheme is not compared.
+public origin: TREASUREHUNT_ALLOWED_ORIGINS) or its scheme, host and port are those the request was sent
+to: the `Host` header's host and port, and the request's scheme (ws is http, wss https; a missing port is
+the scheme's default). The request's scheme is the connection's, or the proxy's `X-Forwarded-Proto` when
+uvicorn trusts the peer's forwarded headers (its `--forwarded-allow-ips`, 127.0.0.1 by default: nginx on
+the same host, tools/nginx.py, sends it); an untrusted client's `X-Forwarded-Proto` changes nothing. So
+`https://host:8000` is refused on `http://host:8000`: another origin, whose page may run other code.
 
 | asked by | for | the origin (none: let through) |
 |---|---|---|
@@ -38,17 +42,42 @@ SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 CROSS_ORIGIN_CLOSE = 4403  # the close code of a refused websocket
 
 
-def same_origin(origin: str, host: str | None, allowed_origins: Sequence[str]) -> bool:
-    """Whether `origin` is this app's, for a request sent to `host` (module docstring: the rule)."""
+DEFAULT_PORTS = {"http": 80, "https": 443}
+WEB_SCHEMES = {"http": "http", "ws": "http", "https": "https", "wss": "https"}  # a socket's origin is http(s)
+
+
+def _origin_triple(scheme: str, netloc: str) -> tuple[str, str, int] | None:
+    """(scheme, host, port) with the scheme's default port filled in; None if it is no web origin."""
+    web = WEB_SCHEMES.get(scheme.lower())
+    if web is None or not netloc or "@" in netloc:
+        return None
+    try:
+        parts = urlsplit(f"{web}://{netloc}")
+        host, port = parts.hostname, parts.port
+    except ValueError:  # a port that is not a number, or out of range
+        return None
+    if not host:
+        return None
+    return web, host, DEFAULT_PORTS[web] if port is None else port
+
+
+def same_origin(origin: str, host: str | None, allowed_origins: Sequence[str], scheme: str = "http") -> bool:
+    """Whether `origin` is this app's, for a request sent to `host` over `scheme` (the ASGI scope's:
+    http, https, ws or wss) (module docstring: the rule)."""
     if origin in allowed_origins:
         return True
-    return host is not None and urlsplit(origin).netloc == host
+    if host is None:
+        return False
+    parts = urlsplit(origin)
+    theirs = _origin_triple(parts.scheme, parts.netloc)
+    return theirs is not None and theirs == _origin_triple(scheme, host)
 
 
 async def refuse_cross_origin(websocket: WebSocket, allowed_origins: Sequence[str]) -> bool:
     """Close a websocket whose Origin is not this app's, before accepting it; True if it was refused."""
     origin = websocket.headers.get("origin")
-    if origin is None or same_origin(origin, websocket.headers.get("host"), allowed_origins):
+    host = websocket.headers.get("host")
+    if origin is None or same_origin(origin, host, allowed_origins, websocket.scope.get("scheme", "ws")):
         return False
     await websocket.close(code=CROSS_ORIGIN_CLOSE, reason="cross-origin websocket refused")
     return True
@@ -90,9 +119,11 @@ class SameOriginWrites:
             parts = urlsplit(referer)
             origin = f"{parts.scheme}://{parts.netloc}" if parts.netloc else "null"
         host = conn.headers.get("host")
-        if origin is None or same_origin(origin, host, self.allowed_origins):
+        scheme = conn.scope.get("scheme", "http")
+        if origin is None or same_origin(origin, host, self.allowed_origins, scheme):
             return None
         return (
-            f"cross-origin request refused: it comes from {origin[:100]!r}, not from this site ({host}); "
+            f"cross-origin request refused: it comes from {origin[:100]!r}, not from this site "
+            f"({scheme}://{host}); "
             "behind a proxy that rewrites Host, list the public origin in TREASUREHUNT_ALLOWED_ORIGINS"
         )

@@ -23,11 +23,17 @@ def free_port() -> int:
 class LiveServer:
     """The app on uvicorn in a thread, on a free loopback port (for websockets from real clients)."""
 
-    def __init__(self, settings: Settings) -> None:
+    def __init__(self, settings: Settings, *, forwarded_allow_ips: str | None = None) -> None:
+        """`forwarded_allow_ips`: the peers whose X-Forwarded-* uvicorn believes (its default: 127.0.0.1)."""
         self.app = create_app(settings)
         self.port = free_port()
         config = uvicorn.Config(
-            self.app, host="127.0.0.1", port=self.port, log_level="warning", ws_per_message_deflate=False
+            self.app,
+            host="127.0.0.1",
+            port=self.port,
+            log_level="warning",
+            ws_per_message_deflate=False,
+            forwarded_allow_ips=forwarded_allow_ips,
         )
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, daemon=True)

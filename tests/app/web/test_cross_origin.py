@@ -1,4 +1,4 @@
-"""Cross-site writes (issue 20, item 4): a state-changing request authenticated by a cookie must come from
+"""Cross-site writes: a state-changing request authenticated by a cookie must come from
 this app's origin. SameSite=Strict does not stop another port of the host or a sibling subdomain."""
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ EVIL = {
     "null origin": {"origin": "null"},
     "another port": {"origin": "http://testserver:8081"},
     "sibling subdomain": {"origin": "http://a.testserver"},
+    "another scheme": {"origin": "https://testserver"},  # an https page of this host, on an http server
+    "another scheme's referer": {"referer": "https://testserver/admin"},
     "evil referer, no origin": {"referer": "http://evil.example/page"},
 }
 
