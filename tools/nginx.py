@@ -71,12 +71,19 @@ def nginx_http_config(
     connect_timeout_s: int = 2,
     http_timeout_s: int = 300,
     socket_timeout_s: int = 3600,
-    max_body_mb: int = 8,
+    max_body_bytes: int | None = None,
 ) -> str:
     """The http-level configuration: maps, one upstream per instance (the others its backups), one of all
     of them, and the server. `connect_timeout_s`: how long a dead machine (no refusal) holds a request
     before the next server; `http_timeout_s`, `socket_timeout_s`: reads of a request and of a websocket;
-    `max_body_mb`: above the app's upload cap (TREASUREHUNT_MAX_UPLOAD_BYTES, 2 MB by default)."""
+    `max_body_bytes`: nginx's body limit, by default the app's largest (app.web.bodies.largest_body_bytes,
+    of the app's settings in this environment: TREASUREHUNT_MAX_UPLOAD_BYTES), so the two agree: nginx
+    passes every body the app takes, and the app bounds each route's."""
+    if max_body_bytes is None:
+        from app.web.bodies import largest_body_bytes
+        from app.web.settings import Settings
+
+        max_body_bytes = largest_body_bytes(Settings())
     addresses = _check(instances)
     listen = f"{listen_host}:{listen_port}" if listen_host else str(listen_port)
     lines = [
@@ -106,7 +113,7 @@ def nginx_http_config(
     lines += [
         "server {",
         f"    listen {listen};",
-        f"    client_max_body_size {max_body_mb}m;",
+        f"    client_max_body_size {max_body_bytes};  # the app's largest route limit (app.web.bodies)",
         "    proxy_http_version 1.1;",
         "    proxy_set_header Upgrade $http_upgrade;",
         "    proxy_set_header Connection $th_connection;",

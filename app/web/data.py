@@ -194,9 +194,9 @@ async def import_log(
     file: Annotated[UploadFile, File()],
     allow_duplicate: Annotated[bool, Form()] = False,
 ) -> dict[str, list[str]]:
-    data = await file.read(settings.max_upload_bytes * 50 + 1)
-    if len(data) > settings.max_upload_bytes * 50:
-        raise HTTPException(413, f"{file.filename}: larger than {settings.max_upload_bytes * 50} bytes")
+    data = await file.read(settings.max_import_bytes + 1)
+    if len(data) > settings.max_import_bytes:
+        raise HTTPException(413, f"{file.filename}: larger than {settings.max_import_bytes} bytes")
     name = Path(file.filename or "upload.jsonl").name
     if name in ("", ".", "..") or "\x00" in name:
         raise HTTPException(422, f"file name {file.filename!r:.80}: not a file's name")

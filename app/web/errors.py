@@ -4,7 +4,9 @@
 |---|---|---|
 | `HTTPException(status, detail)` (a route's own refusal) | its status | `detail`: a sentence (404 of a |
 |  |  | run's names: `{message, known}`) |
-| a request that does not fit its model (FastAPI) | 422 | `detail`: a list of `{loc, msg, type}` |
+| a request that does not fit its model (FastAPI) | 422 | `detail`: a list of `{loc, msg, type}`, never |
+|  |  | the input (FastAPI's own adds it: a 100 MB field came back whole); each part cut to a few hundred |
+|  |  | characters, at most `MAX_VALIDATION_ERRORS` of them |
 | `StudyClosed` | 403 | `detail`: the runner's sentence |
 | `NotCurrent`, `Refused` | 409 | idem (the page shows a `Refused` sentence as it is) |
 | `TooEarly` | 425 | idem; `Retry-After` (s, rounded up) and `Retry-After-Ms` |
@@ -23,6 +25,7 @@ from collections.abc import Awaitable, Callable
 from typing import Any
 
 from fastapi import Request
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 
@@ -71,5 +74,36 @@ async def internal_error(request: Request, exc: Exception) -> JSONResponse:
     return JSONResponse({"detail": "internal error"}, status_code=500)
 
 
+MAX_VALIDATION_ERRORS = 20
+MAX_MSG_CHARS = 300  # a validator's message may quote the value (cut to 40 characters where it does)
+MAX_LOC_CHARS = 100  # a location may be a key the client sent
+
+
+def _cut(text: str, limit: int) -> str:
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+async def invalid_request(_: Request, exc: Exception) -> JSONResponse:
+    """A request that does not fit its model: where and why, without the input (errors above)."""
+    assert isinstance(exc, RequestValidationError)
+    problems = exc.errors()
+    detail = [
+        {
+            "loc": [part if isinstance(part, int) else _cut(str(part), MAX_LOC_CHARS) for part in e["loc"]],
+            "msg": _cut(str(e.get("msg", "")), MAX_MSG_CHARS),
+            "type": _cut(str(e.get("type", "")), MAX_LOC_CHARS),
+        }
+        for e in problems[:MAX_VALIDATION_ERRORS]
+    ]
+    if len(problems) > MAX_VALIDATION_ERRORS:
+        more = len(problems) - MAX_VALIDATION_ERRORS
+        detail.append({"loc": [], "msg": f"and {more} more problems", "type": "too_many_errors"})
+    return JSONResponse({"detail": detail}, status_code=422)
+
+
 Handler = Callable[[Request, Exception], Awaitable[JSONResponse]]
-HANDLERS: dict[type[Exception], Handler] = {kind: refusal for kind in STATUS} | {Exception: internal_error}
+HANDLERS: dict[type[Exception], Handler] = (
+    {kind: refusal for kind in STATUS}
+    | {RequestValidationError: invalid_request}
+    | {Exception: internal_error}
+)

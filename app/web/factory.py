@@ -31,6 +31,7 @@ from app.study.runner import StudyRunner
 from app.study.steps.active import CRASH_END_REASON, ActiveTrialSpec
 from app.web import data, errors, pages, runs, studies, study
 from app.web.auth import ensure_admin_token
+from app.web.bodies import BodyLimit
 from app.web.deps import get_runs
 from app.web.origin import SameOriginWrites
 from app.web.relay import FIRST_PERSON_VIEW, OBSERVER_VIEW, relay_viser
@@ -132,6 +133,8 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
     )
     app.state.settings = settings
     app.add_middleware(SameOriginWrites, allowed_origins=settings.allowed_origins)
+    # every body bounded before a byte of it is read (app.web.bodies)
+    app.add_middleware(BodyLimit, settings=settings)
     # outermost: a refused write is pinned too (behind a proxy, docs/app.md "Several app instances")
     app.add_middleware(InstanceCookie, worker_id=settings.worker_id)
     app.include_router(pages.router)

@@ -293,7 +293,8 @@ async def upload_scenario(
     from sim.scenario import ScenarioError, parse_scenario, scenario_json
 
     name = file.filename or "upload.json"
-    data = _json_upload(await _read_upload(file, settings.max_upload_bytes), name)
+    # up to max_upload_bytes of JSON: parsed off the event loop, which relays the participants' frames
+    data = await run_in_threadpool(_json_upload, await _read_upload(file, settings.max_upload_bytes), name)
     try:
         scenario = await run_in_threadpool(parse_scenario, data, name)
     except (ScenarioError, ValueError) as exc:
@@ -324,7 +325,9 @@ async def upload_params(
     name = file.filename or "params.json"
     if strategy not in REGISTRY or strategy == "replay":
         raise not_found("strategy", strategy, [n for n in strategy_names() if n != "replay"])
-    document = _json_upload(await _read_upload(file, settings.max_upload_bytes), name)
+    document = await run_in_threadpool(
+        _json_upload, await _read_upload(file, settings.max_upload_bytes), name
+    )  # off the event loop, as a scenario's
     try:
         params = parse_params(strategy, document, name)
     except ValueError as exc:

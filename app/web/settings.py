@@ -11,7 +11,7 @@
 | anonymous_runs_per_client | TREASUREHUNT_ANONYMOUS_RUNS_PER_CLIENT | 2 live runs per client (no token) |
 | anonymous_starts_per_window | TREASUREHUNT_ANONYMOUS_STARTS_PER_WINDOW | 12 starts per client (no token)… |
 | anonymous_start_window_s | TREASUREHUNT_ANONYMOUS_START_WINDOW_S | …in any 300 s |
-| max_upload_bytes | TREASUREHUNT_MAX_UPLOAD_BYTES | 2 MB per uploaded file |
+| max_upload_bytes | TREASUREHUNT_MAX_UPLOAD_BYTES | 2 MB per uploaded file (an imported log: 50 times that) |
 | allowed_origins | TREASUREHUNT_ALLOWED_ORIGINS | more origins for websockets (JSON list): a proxy's |
 | worker_id | TREASUREHUNT_WORKER_ID | none; `a`: run ids `a-…`, cookie th_instance=a (several instances) |
 | hunt_workers | TREASUREHUNT_HUNT_WORKERS | one per core: processes the hunts run in (0: none) |
@@ -50,6 +50,11 @@ class Settings(BaseSettings):
     worker_id: str = Field("", pattern=r"^[a-z0-9]{0,16}$")
     # the participants' hunts run in this many worker processes (app.live.hunts); None: one per core
     hunt_workers: int | None = Field(None, ge=0, le=64)
+
+    @property
+    def max_import_bytes(self) -> int:
+        """The largest event-log file `POST /api/sessions/import` takes: a long session's log."""
+        return 50 * self.max_upload_bytes
 
     @property
     def hunt_worker_count(self) -> int:
