@@ -32,7 +32,7 @@ class PassiveTrials(StoreBase):
         with self._tx(write=True) as s:
             return _insert_trial(s, session_id, trial, issued_at, received_at)
 
-    def answer_passive_trial(
+    def add_passive_trial_with_progress(
         self,
         session_id: str,
         trial: PassiveTrialRecord,

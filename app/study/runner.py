@@ -213,7 +213,7 @@ class StudyRunner:
         progress = progress.stamped(_now_ms)
         finished = progress.step >= len(ctx.protocol.steps)
         if row is not None:
-            self._store.answer_passive_trial(
+            self._store.add_passive_trial_with_progress(
                 row.session_id,
                 row.record,
                 participant_id=ctx.participant.id,

@@ -129,8 +129,8 @@ class StepContext:
 @dataclass(frozen=True)
 class TrialRow:
     """A passive trial to store with the progress that moves past it, in one transaction (the store's
-    `answer_passive_trial`): a crash between two writes would leave it stored and still current, to be
-    issued and answered again."""
+    `add_passive_trial_with_progress`): a crash between two writes would leave it stored and still
+    current, to be issued and answered again."""
 
     session_id: str
     record: PassiveTrialRecord

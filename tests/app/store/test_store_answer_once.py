@@ -102,12 +102,12 @@ def test_an_answer_left_current_by_a_server_that_wrote_them_apart_is_passed_on_r
     with Store(db_url) as store:
         runner, p, trial = _at_passive(store)
         session = store.get_participant(p.id).progress["session_id"]
-        real = store.answer_passive_trial
-        store.answer_passive_trial = lambda sid, row, **kw: store.add_passive_trial(  # type: ignore[method-assign]
+        real = store.add_passive_trial_with_progress
+        store.add_passive_trial_with_progress = lambda sid, row, **kw: store.add_passive_trial(  # type: ignore[method-assign]
             sid, row, issued_at=kw["issued_at"], received_at=kw["received_at"]
         )
         _answer(runner, p, trial["id"])
-        store.answer_passive_trial = real  # type: ignore[method-assign]
+        store.add_passive_trial_with_progress = real  # type: ignore[method-assign]
         assert store.get_participant(p.id).progress["issued"] == trial["id"]  # still current
         runner.resume(p)
         progress = store.get_participant(p.id).progress

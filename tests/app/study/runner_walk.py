@@ -71,7 +71,7 @@ def _walk(store: Any, runner_module: Any, clock: Clock) -> list[str]:
             record.add("progress", kw["progress"])
         return update(participant_id, **kw)
 
-    answer = store.answer_passive_trial
+    answer = store.add_passive_trial_with_progress
 
     def spy_answer(session_id: str, trial: Any, **kw: Any) -> Any:  # a trial row with its progress
         record.name(kw["progress"]["session_id"], "session")
@@ -79,7 +79,7 @@ def _walk(store: Any, runner_module: Any, clock: Clock) -> list[str]:
         return answer(session_id, trial, **kw)
 
     store.update_participant = spy
-    store.answer_passive_trial = spy_answer
+    store.add_passive_trial_with_progress = spy_answer
     demo = load_protocol("demo")
     store.create_study(demo.name, demo.to_document(), study_id="demo")
     runner = runner_module.StudyRunner(store)
@@ -179,7 +179,7 @@ def _walk(store: Any, runner_module: Any, clock: Clock) -> list[str]:
     see(p4)
     call("advance", lambda: runner.advance(p4, 2))
     see(p4)
-    store.update_participant, store.answer_passive_trial = update, answer
+    store.update_participant, store.add_passive_trial_with_progress = update, answer
     for p in (p1, p2, p3, p4):  # what was stored of each: passive trials, events
         session_id = store.get_participant(p.id).progress["session_id"]
         trials = [dataclasses.asdict(t) for t in store.passive_trials(session_id)]
