@@ -43,7 +43,18 @@ from pydantic import Field, RootModel, model_validator
 from app.study.draws import draw_key, rng
 from app.study.errors import InvalidInput, NotCurrent
 from app.study.progress import Progress
-from app.study.steps.base import Action, Handled, In, Out, StepContext, StepKind, StepModel, StopHunt, ViewOut
+from app.study.steps.base import (
+    Action,
+    Handled,
+    In,
+    Out,
+    StepContext,
+    StepKind,
+    StepModel,
+    StopHunt,
+    TrialRow,
+    ViewOut,
+)
 from sim.passive_log import PassiveTrialRecord
 
 if TYPE_CHECKING:
@@ -300,43 +311,44 @@ def answer(ctx: StepContext, body: AnswerIn) -> Handled:
         )
     except ValueError as exc:  # the record names the field the page sent wrong
         raise InvalidInput(str(exc)) from None
-    ctx.store.add_passive_trial(
-        progress.session_id, row, issued_at=utc(issued_ms), received_at=utc(received_ms)
-    )
     return Handled(
         progress.next_trial(step.n_trials),
         {"stored": True, "duplicate": False, "timed_out": timed_out, **feedback(row)},
+        (TrialRow(progress.session_id, row, issued_at=utc(issued_ms), received_at=utc(received_ms)),),
     )
 
 
-def resume(ctx: StepContext, step: PassiveStep, _: StopHunt | None) -> Progress | None:
+def resume(ctx: StepContext, step: PassiveStep, _: StopHunt | None) -> Handled | None:
     """The page reloaded: a trial shown and not answered is stored as interrupted, then `on_interrupt`; a
-    repeat whose deadline (from its first showing) has passed is stored timed out and skipped."""
+    repeat whose deadline (from its first showing) has passed is stored timed out too and skipped. One
+    whose answer is stored already (by a server that stored the answer and its progress apart and died
+    between them) is passed: answered once, never issued again."""
     progress = ctx.progress
     if progress.issued is None:
         return None
+    stored = {t.id: t for t in ctx.store.passive_trials(progress.session_id)}.get(progress.issued)
+    if stored is not None and not stored.interrupted:
+        return Handled(progress.next_trial(step.n_trials))
     key, trial = draw(ctx, step)
     row = record(ctx, step, trial, None, None, False, interrupted=True)
-    ctx.store.add_passive_trial(
-        progress.session_id, dataclasses.replace(row, draw=key), issued_at=utc(progress.issued_at_ms)
-    )
+    cut = TrialRow(progress.session_id, dataclasses.replace(row, draw=key), utc(progress.issued_at_ms))
     after = progress.interrupted(ctx.protocol.on_interrupt, step.n_trials)
     first_ms = shown_at_ms(progress)
     if after.step != progress.step or after.trial != progress.trial or first_ms is None:
-        return after  # skipped
+        return Handled(after, rows=(cut,))  # skipped
     now_ms = ctx.now_ms()
     if now_ms - first_ms < trial.deadline_ms:
-        return after  # repeated, with what is left of its deadline
+        return Handled(after, rows=(cut,))  # repeated, with what is left of its deadline
     timed_out = after.replace(issued=after.trial_id(), issued_at_ms=now_ms)
     late_ctx = dataclasses.replace(ctx, progress=timed_out)
     row = record(late_ctx, step, trial, None, None, True)
-    ctx.store.add_passive_trial(
+    late = TrialRow(
         progress.session_id,
         dataclasses.replace(row, draw=key, server_ms=round(now_ms - first_ms, 1)),
         issued_at=utc(first_ms),
         received_at=utc(now_ms),
     )
-    return timed_out.next_trial(step.n_trials)
+    return Handled(timed_out.next_trial(step.n_trials), rows=(cut, late))
 
 
 KIND = StepKind(

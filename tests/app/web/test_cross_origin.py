@@ -17,6 +17,8 @@ EVIL = {
     "null origin": {"origin": "null"},
     "another port": {"origin": "http://testserver:8081"},
     "sibling subdomain": {"origin": "http://a.testserver"},
+    "another scheme": {"origin": "https://testserver"},  # an https page of this host, on an http server
+    "another scheme's referer": {"referer": "https://testserver/admin"},
     "evil referer, no origin": {"referer": "http://evil.example/page"},
 }
 
