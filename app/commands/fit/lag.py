@@ -137,24 +137,13 @@ def print_document(document: dict) -> None:
 def _participants(found) -> list[dict]:
     """Per participant of a study: group, and the episodes and step rows (per condition) that went into the
     pooled tests (the tests pool every episode of a condition)."""
-    out: dict[tuple, dict] = {}
-    for one in found.used:
-        if one.label is None:
-            continue
-        row = out.setdefault(
-            (one.label.study, one.label.participant),
-            {
-                "study": one.label.study,
-                "participant": one.label.participant,
-                "group": one.label.group,
-                "n_episodes": 0,
-                "rows_by_condition": {},
-            },
-        )
-        row["n_episodes"] += 1
+    from app.commands.fit.logs import by_participant
+
+    def rows(_: int, one) -> dict:
         condition = str(one.log.header.get("condition", {}).get("name"))
-        row["rows_by_condition"][condition] = row["rows_by_condition"].get(condition, 0) + len(one.log.steps)
-    return list(out.values())
+        return {"rows_by_condition": {condition: len(one.log.steps)}}
+
+    return by_participant(found, rows)
 
 
 def _write_params(result, folder: Path, base: str) -> None:

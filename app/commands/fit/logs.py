@@ -14,7 +14,7 @@ folder).
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -72,6 +72,29 @@ class FitEpisodes:
             )
             row["used" if reason is None else "skipped"] += 1
         return list(rows.values())
+
+
+def by_participant(found: Any, counts: Callable[[int, Any], Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """One row per labelled participant of the used episodes (study, participant, group, n_episodes), with
+    `counts(i, episode)` of each of their episodes added up: a number adds, a mapping adds key by key."""
+    out: dict[tuple, dict[str, Any]] = {}
+    for i, one in enumerate(found.used):
+        if one.label is None:
+            continue
+        key = (one.label.study, one.label.participant)
+        row = out.setdefault(
+            key,
+            {"study": key[0], "participant": key[1], "group": one.label.group, "n_episodes": 0},
+        )
+        row["n_episodes"] += 1
+        for name, value in counts(i, one).items():
+            if isinstance(value, Mapping):
+                into = row.setdefault(name, {})
+                for k, n in value.items():
+                    into[k] = into.get(k, 0) + n
+            else:
+                row[name] = row.get(name, 0) + value
+    return list(out.values())
 
 
 def by_group(participants: list[dict[str, Any]], sums: tuple[str, ...]) -> list[dict[str, Any]]:

@@ -255,31 +255,19 @@ def _fmt(value: float | None, ci: list | None, unit: str) -> str:
 def _participants(found, by_condition: dict) -> list[dict]:
     """Per participant of a study: group, episodes fitted and decision points in the pooled fit (per
     condition)."""
-    decisions = {}
+    from app.commands.fit.logs import by_participant
+
+    decisions: dict[int, dict[str, int]] = {}
     for c, ds in by_condition.items():
         for d in ds:
             decisions.setdefault(d.episode, {}).setdefault(c, 0)
             decisions[d.episode][c] += 1
-    out: dict[tuple, dict] = {}
-    for i, one in enumerate(found.used):
-        if one.label is None:
-            continue
-        row = out.setdefault(
-            (one.label.study, one.label.participant),
-            {
-                "study": one.label.study,
-                "participant": one.label.participant,
-                "group": one.label.group,
-                "n_episodes": 0,
-                "n_decisions": 0,
-                "n_decisions_by_condition": {},
-            },
-        )
-        row["n_episodes"] += 1
-        for c, n in decisions.get(i, {}).items():
-            row["n_decisions"] += n
-            row["n_decisions_by_condition"][c] = row["n_decisions_by_condition"].get(c, 0) + n
-    return list(out.values())
+
+    def counts(i: int, _) -> dict:
+        mine = decisions.get(i, {})
+        return {"n_decisions": sum(mine.values()), "n_decisions_by_condition": mine}
+
+    return by_participant(found, counts)
 
 
 def _write_fit_tables(folder: Path, fits: dict, by_condition: dict, found) -> None:
