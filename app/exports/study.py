@@ -4,12 +4,15 @@
 
 - `manifest.json`: the study (id, name, protocol); each participant session with its files; every file
   with its bytes and SHA-256 and its `rows` (CSV, the header row not counted) or `lines` (JSON Lines);
-  the Psych-DS keyword labels; counts, notes and warnings; `ended_by_crash`: every episode a crash of the
+  the Psych-DS keyword labels; counts, notes and warnings (among them each participant with more
+  interruptions than the protocol's `max_interruptions`); `ended_by_crash`: every episode a crash of the
   server cut (end reason `crashed`, its session, participant and file).
 - `csv/`: `app.exports.tables.export_csv` of the study's sessions (sessions, episodes, steps, decisions,
-  passive_trials), `participants.csv` (`PARTICIPANT_COLUMNS`, then `PARTICIPANT_SUMMARY_COLUMNS` made from
-  their events) and `participant_events.csv` (`EVENT_COLUMNS`: device checks, fullscreen changes,
-  attention answers scored, debrief comments, each stamped by the server).
+  passive_trials), `participants.csv` (`PARTICIPANT_COLUMNS`, the last of them `interruptions`: how many
+  passive trials a reload left unanswered and hunts were cut before their end (`stopped`), then
+  `PARTICIPANT_SUMMARY_COLUMNS` made from their events) and `participant_events.csv` (`EVENT_COLUMNS`:
+  device checks, fullscreen changes, attention answers scored, debrief comments, each stamped by the
+  server).
 
 Pilot participants (the experimenter's previews) and their sessions are left out unless `include_pilot`;
 the manifest counts those left out.
@@ -76,10 +79,12 @@ from app.exports.psychds import (
     passive_cells,
     write_description,
 )
+from app.exports.study_logs import session_group, study_people, study_sessions
 from app.exports.tables import cell, export_csv, step_cells
 from app.store import Store
 from app.store.models import utcnow
 from app.store.records import NoPassiveLog, Participant, SessionSummary, Study, UnknownStudy
+from app.study.protocol import DEFAULT_MAX_INTERRUPTIONS
 from sim.passive_log import PassiveLog
 
 MANIFEST_FORMAT = "treasurehunt.study-export/1"
@@ -94,7 +99,11 @@ PARTICIPANT_COLUMNS = (
     "excluded_by",
     "excluded_reason",
     "pilot",
+    # from their sessions: passive trials left unanswered by a reload and hunts cut before their end (end
+    # reason `stopped`: a reload, or the process running it lost); empty for an excluded participant
+    "interruptions",
 )
+CUT_HUNT_END_REASONS = ("stopped",)
 # per participant, from their events: attention checks right / asked, the last device check's verdict
 PARTICIPANT_SUMMARY_COLUMNS = ("attention_correct", "attention_checks", "device_verdict", "fullscreen_exits")
 EVENT_COLUMNS = ("id", "participant_id", "kind", "step", "created_at", "data")
@@ -106,7 +115,8 @@ HIDDEN_DRAWS = {
     "passive": "a passive trial's key is its `draw` (csv/passive_trials.csv, passive/*.jsonl, psychds/): its "
     "pair is strategies.stimuli.draw_trial(CueValidityTable(), ..., left_is_treasure=correct_side == 'left', "
     "rng=that generator); the side (the design cell) is balanced in each block by a key of its own; a "
-    "repeated trial gets a new key and a pair unlike the attempt before",
+    "repeat of an interrupted trial reuses its first attempt's key and so shows the same pair (data from "
+    "runners before this rule drew a repeat under the key of its own attempt)",
     "active": "a hunt's seed (episodes.csv, the log header's seed) is its key as an integer: "
     "sim.episode.Episode(scenario, condition, seed) redraws the world's classes and features, the "
     "recognition noise and, under the protocol's start_region, the start pose (the header's start_pose)",
@@ -172,19 +182,6 @@ def export_study(
     )
 
 
-def _all_sessions(store: Store, study_id: str) -> list[SessionSummary]:
-    page, offset, sessions = 500, 0, []
-    while True:
-        batch = store.list_sessions(study_id=study_id, limit=page, offset=offset)
-        sessions.extend(batch)
-        if len(batch) < page:
-            break
-        offset += page
-    # a session created while paging shifts the pages: the same session may come twice
-    unique = {s.id: s for s in reversed(sessions)}
-    return list(unique.values())  # oldest first, as the CSV tables order them
-
-
 class _Export:
     def __init__(self, store: Store, study: Study, root: Path, *, include_pilot: bool = False) -> None:
         self.store, self.study, self.root = store, study, root
@@ -195,20 +192,21 @@ class _Export:
             for v in (p.external_pid, *(p.recruitment or {}).values())
             if isinstance(v, str) and v
         ]
-        self.n_deleted = sum(1 for p in everyone if p.deleted)
-        self.participants = [p for p in everyone if not p.deleted and (include_pilot or not p.pilot)]
+        people = study_people(everyone, include_pilot=include_pilot)  # the same as a fit's study:ID
+        self.n_deleted = people.n_deleted
+        self.participants = list(people.listed)
         pilots = {p.id for p in everyone if p.pilot and not p.deleted and not include_pilot}
-        self.pilots_left_out = len(pilots)
-        self.excluded = {p.id: p for p in self.participants if p.excluded}
+        self.pilots_left_out = people.n_pilots_left_out
+        self.excluded = {p.id: p for p in people.excluded}
         left_out = pilots | set(self.excluded)
-        self.sessions = [s for s in _all_sessions(store, study.id) if s.participant_id not in left_out]
+        self.sessions = [s for s in study_sessions(store, study.id) if s.participant_id not in left_out]
         kept = {p.id for p in self.participants} - left_out
         self.events = [e for e in store.participant_events(study_id=study.id) if e.participant_id in kept]
         self.warnings: list[str] = []
         self.files: dict[str, dict[str, Any]] = {}  # relative path -> what the manifest says of it, in order
         by_id = {p.id: p for p in self.participants}
         self.subject_sessions = [s for s in self.sessions if s.participant_id in by_id]
-        self.group = {s.id: _group(s, by_id[s.participant_id]) for s in self.subject_sessions}
+        self.group = {s.id: session_group(s, by_id[s.participant_id]) for s in self.subject_sessions}
         self.labels = {
             "study": KeywordLabels(),
             "subject": KeywordLabels(),
@@ -260,13 +258,17 @@ class _Export:
         directory = self.root / "csv"
         paths = export_csv(self.store, directory, [s.id for s in self.sessions])
         summary = _event_summary(self.events)
+        interruptions = self._interruptions()
         with open(directory / "participants.csv", "w", encoding="utf-8", newline="") as f:
             writer = csv.writer(f)
             writer.writerow(PARTICIPANT_COLUMNS + PARTICIPANT_SUMMARY_COLUMNS)
             for p in self.participants:
                 mine = summary.get(p.id, {})
                 writer.writerow(
-                    [cell(getattr(p, c)) for c in PARTICIPANT_COLUMNS]
+                    [
+                        cell(interruptions.get(p.id) if c == "interruptions" else getattr(p, c))
+                        for c in PARTICIPANT_COLUMNS
+                    ]
                     + [
                         cell(mine.get(c, 0 if c != "device_verdict" else None))
                         for c in PARTICIPANT_SUMMARY_COLUMNS
@@ -292,6 +294,27 @@ class _Export:
                     self.files[rel] = {"rows": len(listed)}
                 else:
                     self.files[rel] = {"rows": sum(1 for _ in rows)}
+
+    def _interruptions(self) -> dict[str, int]:
+        """Per participant (excluded ones are not read): passive trials a reload left unanswered, and
+        hunts cut before their end; a warning for each above the protocol's `max_interruptions`."""
+        counts = {p.id: 0 for p in self.participants if p.id not in self.excluded}
+        for session in self.subject_sessions:
+            if session.participant_id not in counts:
+                continue
+            cut_trials = sum(t.interrupted for t in self.store.passive_trials(session.id))
+            episodes = self.store.session_detail(session.id).episodes
+            cut_hunts = sum(e.end_reason in CUT_HUNT_END_REASONS for e in episodes)
+            counts[session.participant_id] += cut_trials + cut_hunts
+        limit = _max_interruptions(self.study.protocol)
+        over = {pid: n for pid, n in counts.items() if n > limit}
+        for pid, n in over.items():
+            self.warnings.append(
+                f"participant {pid}: {n} interruptions (passive trials left unanswered by a reload, hunts "
+                f"cut before their end), more than the protocol's max_interruptions ({limit}): a flaky "
+                "connection, or reloads to probe the task; see participants.csv and csv/passive_trials.csv"
+            )
+        return counts
 
     # -- one participant session -----------------------------------------------------------------------
 
@@ -448,9 +471,10 @@ def _event_summary(events: Sequence[Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _group(session: SessionSummary, participant: Participant) -> str | None:
-    group = session.meta.get("group", participant.group)
-    return None if group is None else str(group)
+def _max_interruptions(protocol: Any) -> int:
+    """The protocol's `max_interruptions` (its default when the stored document predates it)."""
+    value = protocol.get("max_interruptions") if isinstance(protocol, Mapping) else None
+    return value if isinstance(value, int) and not isinstance(value, bool) else DEFAULT_MAX_INTERRUPTIONS
 
 
 def _iso(value: datetime | None) -> str | None:

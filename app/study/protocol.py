@@ -1,12 +1,13 @@
 """Study protocols: what a participant goes through, as a JSON (or YAML) file, checked when it is loaded.
 
-    {"format": "treasurehunt-protocol/1", "id": "paper", "name": "...",
+    {"format": "treasurehunt-protocol/1", "id": "paper", "name": "...", "display_name": "...",
      "groups": [{"name": "moderate", "passive_test_deadline_ms": 750}, ...],
      "assignment": "balanced" | "random",       # how a new participant gets a group
      "assignment_timeout_s": 3600,               # balanced: who counts (below)
      "on_repeat_pid": "resume" | "refuse",       # a recruitment id that entered before, entering again
      "network_allowance_ms": 250,                # passive answers later than deadline + this: timed out
      "on_interrupt": "repeat" | "skip",          # a trial left by a reload is kept (marked) and then ...
+     "max_interruptions": 3,                     # the export warns about a participant with more
      "steps": [
        {"kind": "consent", "title": "...", "text": "..."},                 # always the first step
        {"kind": "instructions", "title": "...", "text": "..."},
@@ -28,12 +29,21 @@ app.study.steps.done. A step's `scenario` is a shipped scenario's name or alias 
 comes from a browser and runs on the server). Any error is a `ProtocolError` naming the file and the field
 (`steps.3.trials: ...`), never quoting the file's content.
 
+`name` is the experimenter's (the protocol's own title, which may state the hypothesis): participants never
+see it. `display_name` is what they see: a study made from the protocol is named with it unless the
+experimenter names the study (`POST /api/studies` `name`), and the study's name heads the participant's
+page (default "Online study").
 `assignment_timeout_s`: the balanced assignment counts, per group, the participants
 who finished or whose progress changed within this many seconds (excluded and deleted ones never).
 `on_repeat_pid`: a second entry with a recruitment id the study has seen resumes that participant (the
 first browser's session ends) or is refused with a message; a finished or excluded one is always refused.
 `network_allowance_ms`: the server's interval from issuing a passive trial to receiving its answer may
 exceed the deadline by this much (the network both ways, the drawing) before the answer counts as timed out.
+`max_interruptions`: the study export (app.exports.study) warns about each participant with more
+interruptions than this (passive trials left unanswered by a reload, hunts cut before their end). A reload
+gains nothing (app.study.steps.passive), but many of them mean a flaky connection or a participant probing
+the task: the warning asks the experimenter to look. The default, 3, lets a participant's connection fail
+once or twice in a session without a warning.
 """
 
 from __future__ import annotations
@@ -53,6 +63,8 @@ from app.study.steps.registry import KINDS, Step
 FORMAT = "treasurehunt-protocol/1"
 SHIPPED = ("paper", "demo")  # protocol files in app/study/protocols/
 STEP_KINDS = tuple(KINDS)
+DEFAULT_DISPLAY_NAME = "Online study"
+DEFAULT_MAX_INTERRUPTIONS = 3  # a connection may fail once or twice in a session without a warning
 
 
 class ProtocolError(ValueError):
@@ -85,12 +97,15 @@ class Protocol(Model):
     format: Literal["treasurehunt-protocol/1"]
     id: str = Field(pattern=r"^[a-z0-9][a-z0-9-]{0,63}$")
     name: str = Field(min_length=1, max_length=200)
+    # what participants read in the page's header; never the name above, which may state the hypothesis
+    display_name: str = Field(default=DEFAULT_DISPLAY_NAME, min_length=1, max_length=80)
     groups: tuple[Group, ...] = Field(min_length=1, max_length=20)
     assignment: Literal["balanced", "random"] = "balanced"
     assignment_timeout_s: int = Field(default=3600, gt=0, le=30 * 86_400)
     on_repeat_pid: Literal["resume", "refuse"] = "resume"
     network_allowance_ms: int = Field(default=250, ge=0, le=10_000)
     on_interrupt: Literal["repeat", "skip"] = "repeat"
+    max_interruptions: int = Field(default=DEFAULT_MAX_INTERRUPTIONS, ge=0, le=10_000)
     steps: tuple[Step, ...] = Field(min_length=2, max_length=50)
     end_text: str = "Thank you: the study is complete."
     completion: Completion | None = None

@@ -1,6 +1,6 @@
-"""Who may import what around testkit: the shipped packages never import the harness (the container image
-and `pip install .` without the dev extra do without it), and benchmarks/ and tools/ reach the project
-through the installed packages only (no sys.path edits, no imports of tests/ or of one another)."""
+"""Who may import what around testkit (tests/test_layers.py keeps the shipped packages from importing it):
+testkit never imports the tests, benchmarks or tools, and benchmarks/ and tools/ reach the project through
+the installed packages only (no sys.path edits, no imports of tests/ or of one another)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-SHIPPED = ("sim", "strategies", "app")
 SCRIPTS = ("benchmarks", "tools")
 
 
@@ -34,17 +33,6 @@ def sys_path_uses(path: Path) -> list[int]:
         and isinstance(node.value, ast.Name)
         and node.value.id == "sys"
     ]
-
-
-@pytest.mark.parametrize("package", SHIPPED)
-def test_the_shipped_packages_never_import_the_harness(package):
-    bad = [
-        f"{p.relative_to(ROOT)}:{line} imports {top}"
-        for p in sorted((ROOT / package).rglob("*.py"))
-        for line, top in imported_tops(p)
-        if top in {"testkit", "tests", "benchmarks", "tools"}
-    ]
-    assert not bad, bad
 
 
 def test_testkit_never_imports_tests_benchmarks_or_tools():

@@ -1,6 +1,7 @@
-"""The viser relay under hostile client frames, through the real server: the frame bomb (issue 20.1), the
-allow-list and size cap between two participants of two studies (issue 16.3), and garbage closing the
-sender with one log line (no traceback per frame)."""
+"""The viser relay under hostile client frames, through the real server: the frame bomb (15 MiB of msgpack
+that decodes to ~1 GB and holds the event loop for seconds), the allow-list and size cap between two
+participants of two studies (viser re-broadcasts some client messages and replays them to later clients),
+and garbage closing the sender with one log line (no traceback per frame)."""
 
 from __future__ import annotations
 
@@ -11,12 +12,15 @@ import time
 import httpx
 import msgpack
 import pytest
+import websockets
 import websockets.sync.client as wsc
 
+from app.live import viser_internals
 from app.web import relay
 from testkit.study_flow import cookie_header, participant_client, walk_to_active
 from testkit.viser_probe.camera import camera_message
 from testkit.viser_probe.client import open_probe
+from testkit.viser_probe.wire import decode_frame
 
 PROTOCOL = {
     "format": "treasurehunt-protocol/1",
@@ -158,7 +162,7 @@ def test_a_frame_bomb_is_refused_before_decoding_and_everyone_else_is_still_serv
 
 
 def replay_buffer_size(server) -> int:
-    return len(server.app.state.hunts.local_hub.server._websock_server._broadcast_buffer.message_from_id)
+    return viser_internals.replayed_message_count(server.app.state.hunts.local_hub.server)
 
 
 def test_what_one_participant_sends_never_reaches_another_nor_the_replay_buffer(local_server, admin_headers):
@@ -202,6 +206,40 @@ def test_what_one_participant_sends_never_reaches_another_nor_the_replay_buffer(
                 view_c.wait_for(lambda s: "/floor" in s.nodes, timeout_s=20)
                 assert not view_c.state.of_type("GuiFormDirtyMessage")
                 assert view_c.state.raw_bytes < 1_000_000
+
+
+DEAD_PROXY = "http://127.0.0.1:9"  # the discard port: nothing listens there
+
+
+def test_the_relay_reaches_viser_directly_whatever_proxy_the_environment_names(
+    local_server, admin_headers, monkeypatch
+):
+    """websockets >= 15 sends a client through the environment's proxy by default, loopback included: the
+    relay's own connection to viser must not, or a lab machine with HTTP(S)_PROXY set serves no hunt."""
+    study = make_study(local_server, admin_headers, "proxied")
+    with participant_client(local_server.url) as client:
+        url, headers = hunting(local_server, client, study, "P8")
+    for name in ("http_proxy", "https_proxy", "all_proxy", "ws_proxy"):
+        for spelled in (name, name.upper()):
+            monkeypatch.setenv(spelled, DEAD_PROXY)
+    for spelled in ("no_proxy", "NO_PROXY"):
+        monkeypatch.delenv(spelled, raising=False)
+    # this client goes to the app directly; only the relay's upstream connection is under test
+    try:
+        ws = wsc.connect(
+            url,
+            subprotocols=[relay.SUBPROTOCOL],
+            additional_headers=headers,
+            origin=local_server.url,
+            max_size=None,
+            proxy=None,
+            open_timeout=20,
+        )
+    except websockets.exceptions.InvalidStatus as exc:  # the relay refuses when it cannot reach viser
+        pytest.fail(f"the relay did not reach viser with {DEAD_PROXY} in the environment: {exc}")
+    with ws:
+        first = ws.recv(timeout=20)  # viser's first frame: the relay is connected upstream
+    assert decode_frame(first).messages
 
 
 GARBAGE = {

@@ -70,10 +70,11 @@ def test_the_passive_task_stores_each_trial_once_and_resumes_after_a_reload(clie
     view = client.post("/api/study/demo/resume").json()
     assert view["trial"] == 2  # the demo repeats an interrupted trial
     repeat = client.post("/api/study/demo/passive/next").json()
-    # repeated with a fresh pair (no unlimited viewing of one pair by reloading), of the same design cell
-    assert (repeat["left"], repeat["right"]) != (shown["left"], shown["right"]) and repeat["id"] != shown[
+    # repeated with the very pair shown before (a reload adds no evidence), and no more time than was left
+    assert (repeat["left"], repeat["right"]) == (shown["left"], shown["right"]) and repeat["id"] != shown[
         "id"
     ]
+    assert repeat["deadline_ms"] <= shown["deadline_ms"]
     store = client.app.state.store
     session_id = store.list_participants("demo")[0].progress["session_id"]
     trials = store.passive_trials(session_id)
@@ -91,7 +92,7 @@ def test_the_passive_task_stores_each_trial_once_and_resumes_after_a_reload(clie
         trials[2].block,
         trials[2].trial,
     )
-    assert answered.correct_side == trials[2].correct_side and answered.draw != trials[2].draw
+    assert answered.correct_side == trials[2].correct_side and answered.draw == trials[2].draw
 
 
 def test_a_test_block_gives_no_feedback_and_never_the_correct_side(client):
@@ -219,3 +220,38 @@ def test_treasurehunt_fit_reads_a_participants_session_from_the_store_and_from_t
     assert (
         main(["fit", "passive", "session:" + "0" * 32, "--data-dir", str(data_dir), "--out", str(out)]) == 2
     )
+
+
+def test_the_participant_reads_the_study_s_display_name_never_the_protocol_s_name(client, admin_headers):
+    """The protocol's own name states the hypothesis: no answer a participant's page gets holds it."""
+    from app.study.protocol import load_protocol
+
+    paper = load_protocol("paper")
+    assert "satisficing" in paper.name  # what must not reach a participant
+    r = client.post("/api/studies", headers=admin_headers, data={"protocol": "paper", "study_id": "p1"})
+    assert r.status_code == 201 and r.json()["name"] == paper.display_name == "Treasure hunt games"
+    bodies = [client.get("/api/study/p1")]
+    assert bodies[0].json()["name"] == "Treasure hunt games"
+    bodies.append(client.post("/api/study/p1/enter", json={"pid": "P-NAME", "consent": True}))
+    bodies.append(client.get("/api/study/p1/view"))
+    assert bodies[-1].json()["study"] == "Treasure hunt games"
+    for body in bodies:
+        assert body.status_code == 200 and paper.name not in body.text and "satisficing" not in body.text
+    # a study the experimenter names is read by that name
+    client.post(
+        "/api/studies", headers=admin_headers, data={"protocol": "paper", "study_id": "p2", "name": "Games"}
+    )
+    assert client.get("/api/study/p2").json()["name"] == "Games"
+    # the demo a fresh server opens, likewise
+    demo = load_protocol("demo")
+    assert client.get("/api/study/demo").json()["name"] == demo.display_name != demo.name
+
+
+def test_the_paper_s_instructions_say_the_practice_is_timed_too():
+    from app.study.protocol import load_protocol
+
+    for name in ("paper", "demo"):
+        protocol = load_protocol(name)
+        (first, *_) = [s for s in protocol.steps if s.kind == "instructions"]
+        (practice, *_) = [s for s in protocol.steps if s.kind == "passive" and s.phase == "training"]
+        assert "the practice too" in first.text and f"{practice.deadline_ms // 1000} seconds" in first.text
