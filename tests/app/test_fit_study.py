@@ -16,8 +16,8 @@ from app.cli import main
 from app.exports.study import export_study
 from app.store import Store, database_url_for
 from app.web.settings import Settings
-from tests.app.web.server import LiveServer
-from tests.app.web.study_flow import participant_client, play_hunt, walk_to_active
+from testkit.server import LiveServer
+from testkit.study_flow import participant_client, play_hunt, walk_to_active
 
 TOKEN = "fit-study-experimenter-token-0123456"
 STUDY = "fitdemo"

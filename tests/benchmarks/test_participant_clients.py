@@ -1,4 +1,5 @@
-"""The headless participants of bench_participants.py (participant_clients.py): their seeded key walk."""
+"""The headless participants of bench_participants.py (testkit/participant_clients.py): their seeded key
+walk."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import itertools
 
 import numpy as np
 
-from benchmarks.participant_clients import key_walk
+from testkit.participant_clients import key_walk
 
 
 def test_key_walk_is_seeded_within_the_key_range_and_changes_sometimes():

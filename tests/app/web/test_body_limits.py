@@ -13,8 +13,8 @@ import pytest
 
 from app.web.bodies import JSON_BODY_BYTES, MULTIPART_OVERHEAD_BYTES, largest_body_bytes
 from app.web.settings import Settings
-from tests.app.web.server import LiveServer
-from tools.nginx import nginx_http_config
+from testkit.nginx import nginx_http_config
+from testkit.server import LiveServer
 
 ENTER = "/api/study/demo/enter"
 HUNDRED_MB = 100_000_000

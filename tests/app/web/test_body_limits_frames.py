@@ -17,8 +17,8 @@ import time
 import websockets.sync.client as wsc
 
 from app.web.bodies import JSON_BODY_BYTES
-from tests.app.viser_probe import open_probe
-from tests.app.web.study_flow import cookie_header, participant_client, send, walk_to_active
+from testkit.study_flow import cookie_header, participant_client, send, walk_to_active
+from testkit.viser_probe.client import open_probe
 
 MAX_GAP_S = 0.2
 POSTING_S = 4.0

@@ -13,8 +13,8 @@ from app.web import origin
 from app.web.auth import ADMIN_COOKIE
 from app.web.factory import create_app
 from app.web.origin import same_origin
+from testkit.server import LiveServer
 from tests.app.web.conftest import ADMIN_TOKEN
-from tests.app.web.server import LiveServer
 
 HOST = "testserver"  # TestClient's Host
 

@@ -17,8 +17,10 @@ import websockets.sync.client as wsc
 
 from app.live import viser_internals
 from app.web import relay
-from tests.app.viser_probe import camera_message, decode_frame, open_probe
-from tests.app.web.study_flow import cookie_header, participant_client, walk_to_active
+from testkit.study_flow import cookie_header, participant_client, walk_to_active
+from testkit.viser_probe.camera import camera_message
+from testkit.viser_probe.client import open_probe
+from testkit.viser_probe.wire import decode_frame
 
 PROTOCOL = {
     "format": "treasurehunt-protocol/1",

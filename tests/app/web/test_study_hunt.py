@@ -16,8 +16,7 @@ import websockets.sync.client as wsc
 
 from sim.episode import Episode
 from strategies.base import ReplayStrategy
-from tests.app.viser_probe import open_probe
-from tests.app.web.study_flow import (
+from testkit.study_flow import (
     Recorder,
     cookie_header,
     participant_client,
@@ -25,6 +24,7 @@ from tests.app.web.study_flow import (
     steer_keys,
     walk_to_active,
 )
+from testkit.viser_probe.client import open_probe
 
 PROTOCOL = {
     "format": "treasurehunt-protocol/1",

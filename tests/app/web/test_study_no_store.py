@@ -7,7 +7,7 @@ from __future__ import annotations
 from fastapi.testclient import TestClient
 
 from app.web.study import cookie_name
-from tests.app.web.study_flow import pass_device_check
+from testkit.study_flow import pass_device_check
 
 
 def test_every_participant_api_answer_is_no_store(client):

@@ -13,7 +13,7 @@ import pytest
 
 from app.study import runner as runner_module
 from app.study.protocol import load_protocol
-from tests.app.web.study_flow import pass_device_check
+from testkit.study_flow import pass_device_check
 
 DEMO = load_protocol("demo")
 TEST_STEP = next(i for i, s in enumerate(DEMO.steps) if s.kind == "passive" and s.phase == "test")

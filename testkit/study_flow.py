@@ -89,7 +89,7 @@ def play_hunt(
     treasure. Returns whether it revealed and classified."""
     import websockets.sync.client as wsc
 
-    from tests.app.viser_probe import open_probe
+    from testkit.viser_probe.client import open_probe
 
     started = client.post(f"/api/study/{study}/active/start").raise_for_status().json()
     hunt = server.app.state.hunts.local_hub.hunt(participant_id)
