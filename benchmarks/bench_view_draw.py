@@ -88,6 +88,7 @@ def measure(repeats: int) -> dict[str, Any]:
                 spec = ActiveTrialSpec("p", session, 0, 0, 0, "human-study", "fog", 600.0, 12345, "hunt")
                 hunt = Hunt(spec, store)
                 hunt.attach(client)
+                hunt.start_clock("view_ready")  # as the page's report of the first frame does
                 keys, steps = (1, 1), []
                 for i in range(repeats + 50):
                     if rng.random() < 0.1:

@@ -282,6 +282,13 @@ class Hunts:
         if holder is not None:
             holder.keys(participant_id, forward, turn)
 
+    def view_ready(self, participant_id: str) -> bool:
+        """The participant's page drew its view's first frame: their hunt's clock starts (or has)."""
+        holder = self._holder(participant_id, assign=False)
+        if holder is None:
+            return False
+        return bool(self._call(holder, "view_ready", participant_id))
+
     def reveal(self, participant_id: str, label: str) -> None:
         holder = self._holder(participant_id, assign=False)
         if holder is not None:

@@ -52,6 +52,9 @@ class LocalHunts:
         if hunt is not None and hunt.press(forward, turn):
             self.hub.nudge(participant_id)
 
+    def view_ready(self, participant_id: str) -> bool:
+        return self.hub.view_ready(participant_id)
+
     def reveal(self, participant_id: str, label: str) -> None:
         hunt = self.hub.hunt(participant_id)
         if hunt is not None:

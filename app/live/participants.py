@@ -23,9 +23,17 @@ camera is sent at once (`nudge`), so a key shows within a few milliseconds inste
 step; the step then corrects the pose (a wall stops the body). Scene content changes at steps only, and
 only what changed is sent: a view whose camera and scene did not change is sent nothing. The frames run
 as callbacks on viser's own event loop thread, so that they never wait for the GIL while that loop
-serialises and compresses what they queued (`_tick`, `viser_internals.event_loop`). The clock of a hunt
-starts when its first view is attached, its first step in the frame of the step period the fewest hunts
-step in (`_step_phase`).
+serialises and compresses what they queued (`_tick`, `viser_internals.event_loop`).
+
+The clock: a hunt's view is drawn into the first viser client that attaches (its first camera report),
+but its clock (time left, the first step) starts only when the page reports that the view has drawn its
+first frame (`view_ready`, the hunt socket's `{"type": "view_ready"}`), or `VIEW_GRACE_S` after that
+attachment if no report comes, whichever is first; its first step then falls in the frame of the step
+period the fewest hunts step in (`_step_phase`). On software WebGL the first frame came seconds after the
+attachment, and those seconds were the participant's. Until the clock starts keys, reveals and
+classifications do nothing. The first step row records how the clock started (`clock`: `started_by`
+`view_ready` or `grace`, `after_view_s` since the attachment). A participant who never reports (or
+delays it) sees the start view, standing still, for at most the grace: so the grace is short.
 
 Keys expire: a keys message holds for `KEY_HOLD_S` of the hunt's clock. The page repeats it every
 `KEY_REFRESH_MS` while a key is held; a step scheduled more than `KEY_HOLD_S` after the last keys message
@@ -66,6 +74,9 @@ BIND_HEADER = "X-Treasurehunt-Bind"
 FRAME_HZ = 30.0  # camera re-asserted 30 times a second; a key change is drawn at once (nudge)
 KEY_REFRESH_MS = 100  # the page repeats the held keys this often (static/js/steps/active.js)
 KEY_HOLD_S = 0.5  # keys not repeated for this long are released (five refreshes missed)
+# the clock starts this long after the view attached if the page never reports its first frame: the most
+# a participant can look at the start view before their time runs (module docstring: The clock)
+VIEW_GRACE_S = 5.0
 REFUSALS = {  # short messages for the HUD: the episode's reasons name target ids, which must stay hidden
     "not_in_active_view": "Get closer: the object must be right in front of you.",
     "budget_exhausted": "No coins left.",
@@ -128,6 +139,9 @@ class Hunt:
         self.dt_s = scenario.dt_s
         self.eye_height_m = scenario.agent.eye_height_m
         self.next_step_at: float | None = None  # wall clock (monotonic) of the next step; None: not started
+        self.attached_at: float | None = None  # wall clock (monotonic) of the first view's attachment
+        self.clock: dict[str, Any] | None = None  # how the clock started, for the first step row
+        self.clock_started_at: float | None = None  # wall clock (monotonic) of the clock's start
         self.last_step_at = 0.0
         self.k = 0
         self.t_s = 0.0
@@ -141,8 +155,16 @@ class Hunt:
         return self.end_reason is not None
 
     # -- what the participant does -----------------------------------------------------------------
+    @property
+    def started(self) -> bool:
+        return self.next_step_at is not None
+
     def press(self, forward: int, turn: int) -> bool:
-        """The keys held now (the page repeats them while held; see the module docstring: Keys expire)."""
+        """The keys held now (the page repeats them while held; see the module docstring: Keys expire).
+        Before the clock starts they do nothing (the page repeats them, so a key held then counts from
+        the next repeat)."""
+        if not self.started:
+            return False
         with self._keys_lock:
             changed = self.keyboard.press(forward, turn)
             self.keys_at = time.monotonic()
@@ -154,6 +176,8 @@ class Hunt:
                 self.keyboard.press(0, 0)
 
     def reveal(self, label: str) -> None:
+        if not self.started:
+            return
         target = self._within_reach(label)
         if target is not None:
             self.keyboard.decide(Observe(target))
@@ -163,6 +187,8 @@ class Hunt:
             raise ValueError(
                 f"class must be one of {list(self.episode.scenario.model.class_variable.values)}"
             )
+        if not self.started:
+            return
         target = self._within_reach(label)
         if target is not None:
             self.keyboard.decide(Classify(target, value))
@@ -183,17 +209,28 @@ class Hunt:
         return target
 
     # -- time ------------------------------------------------------------------------------------------
-    def attach(self, client: viser.ClientHandle, start_at: Callable[[float], float] | None = None) -> None:
-        """Draw the view into `client`'s scene. The first view starts the clock: the first step at
-        `start_at(dt_s)` (the hub's choice of phase), else now."""
+    def attach(self, client: viser.ClientHandle) -> None:
+        """Draw the view into `client`'s scene. The first one starts the wait for the page's report of
+        its first frame (module docstring: The clock)."""
         view = FirstPersonScene(client, self.eye_height_m, self.content.pose)
         view.draw(self.content)
         view.flush()
         self.views[client.client_id] = view
-        if self.next_step_at is None:
-            self.next_step_at = self.last_step_at = (
-                start_at(self.dt_s) if start_at is not None else time.monotonic()
-            )
+        if self.attached_at is None:
+            self.attached_at = time.monotonic()
+
+    def start_clock(self, started_by: str, start_at: Callable[[float], float] | None = None) -> bool:
+        """Start the clock (`started_by`: "view_ready" or "grace"): the first step at `start_at(dt_s)`
+        (the hub's choice of phase), else now. Only once; True if it started now. (The hub starts it
+        only once a view is attached.)"""
+        if self.started or self.done:
+            return False
+        now = time.monotonic()
+        self.next_step_at = self.last_step_at = start_at(self.dt_s) if start_at is not None else now
+        after_view_s = None if self.attached_at is None else round(now - self.attached_at, 3)
+        self.clock = {"started_by": started_by, "after_view_s": after_view_s}
+        self.clock_started_at = now
+        return True
 
     def detach(self, client_id: int) -> None:
         self.views.pop(client_id, None)
@@ -201,7 +238,10 @@ class Hunt:
     def step(self) -> None:
         self._expire_keys(self.last_step_at)  # the clock of this step (the frame loop sets it first)
         result = self.episode.step(self.keyboard.act(self.obs))
-        self.sink.write(step_row(result))
+        row = step_row(result)
+        if result.k == 0 and self.clock is not None:
+            row["clock"] = self.clock
+        self.sink.write(row)
         self.k, self.t_s = result.k + 1, result.t_s
         self.pose, self.obs = result.pose, result.observation
         if result.outcome is not None:
@@ -231,7 +271,7 @@ class Hunt:
     def display_pose(self, now: float) -> tuple[float, float, float]:
         """The avatar's pose for a frame at `now`, display frame (module docstring: Frames)."""
         pose = self.pose
-        if self.next_step_at is not None and not self.done:
+        if self.started and not self.done:
             forward, turn = self.keyboard.held
             agent = self.episode.scenario.agent
             ahead_s = min(max(now - self.last_step_at, 0.0), self.dt_s)
@@ -259,7 +299,7 @@ class Hunt:
         horizon = self.episode.resolved.horizon_s
         return {
             "type": "hud",
-            "started": self.next_step_at is not None,
+            "started": self.started,
             "time_left_s": round(max(horizon - self.t_s, 0.0), 1),
             "budget_left": obs.budget_left,
             "spent": obs.spent,
@@ -286,8 +326,10 @@ class ParticipantHub:
         on_done: Callable[[str, int], None],
         *,
         frame_hz: float = FRAME_HZ,
+        view_grace_s: float = VIEW_GRACE_S,
     ) -> None:
         self._store = store
+        self._view_grace_s = view_grace_s
         self._on_done = on_done
         self._frame_s = 1.0 / frame_hz
         self._lock = threading.RLock()
@@ -336,7 +378,7 @@ class ParticipantHub:
         if hunt is not None:
             with hunt.lock:
                 if not hunt.done:
-                    hunt.attach(client, self._step_phase)
+                    hunt.attach(client)
 
     def _on_client_gone(self, client: viser.ClientHandle) -> None:
         with self._lock:
@@ -364,8 +406,22 @@ class ParticipantHub:
         with new.lock:
             for cid in clients:
                 if cid in handles:
-                    new.attach(handles[cid], self._step_phase)
+                    new.attach(handles[cid])
         return new
+
+    def view_ready(self, participant_id: str) -> bool:
+        """The participant's page drew its view's first frame: their clock starts (module docstring: The
+        clock); True if it started now (not before a view is attached, and only once)."""
+        hunt = self.hunt(participant_id)
+        if hunt is None:
+            return False
+        with hunt.lock:
+            if hunt.attached_at is None:  # no view was drawn here: nothing can have been seen
+                return False
+            started = hunt.start_clock("view_ready", self._step_phase)
+            if started:
+                hunt.publish()
+        return started
 
     def _step_phase(self, dt_s: float) -> float:
         """When a hunt starting now takes its first step: in the frame of its step period (dt_s spans
@@ -487,6 +543,12 @@ class ParticipantHub:
             with hunt.lock:
                 if hunt.done:
                     continue
+                if (
+                    not hunt.started
+                    and hunt.attached_at is not None
+                    and now - hunt.attached_at >= self._view_grace_s
+                ):  # the page never said its view drew: the clock starts anyway
+                    hunt.start_clock("grace", self._step_phase)
                 if hunt.next_step_at is not None:
                     steps = 0
                     while not hunt.done and now >= hunt.next_step_at and steps < 3:

@@ -18,7 +18,7 @@ another study's (app.web.deps, `ParticipantDep`).
 |   | and response models the kind's (app/study/steps/<kind>.py) |
 | `POST /api/study/{id}/fullscreen` | `{state: enter|exit|refused}`: stored with the server's time |
 | `POST /api/study/{id}/active/start` | start (or rejoin) the current hunt |
-| `WS /ws/study/{id}` | keys and test decisions in, the HUD out |
+| `WS /ws/study/{id}` | keys, test decisions, `view_ready` (the view drew: the clock starts) in; HUD out |
 | `WS /ws/study/{id}/viser` | the first-person view (the viser relay, bound to this participant) |
 
 Refusals a participant sees (app.web.errors): 409 for a recruitment id that has taken part (`Refused`, a
@@ -143,7 +143,13 @@ class ClassifyIn(In):
     label: str = Field(max_length=64)
 
 
-HUNT_MESSAGE = TypeAdapter(Annotated[Keys | Reveal | ClassifyIn, Field(discriminator="type")])
+class ViewReady(In):
+    """The page's view drew its first frame: the hunt's clock starts (app.live.participants, The clock)."""
+
+    type: Literal["view_ready"]
+
+
+HUNT_MESSAGE = TypeAdapter(Annotated[Keys | Reveal | ClassifyIn | ViewReady, Field(discriminator="type")])
 
 
 # -- participant pages and API --------------------------------------------------------------------------
@@ -335,6 +341,8 @@ async def hunt_socket(
             try:
                 if isinstance(command, Keys):
                     keys(command.forward, command.turn)
+                elif isinstance(command, ViewReady):
+                    await run_in_threadpool(hunts.view_ready, participant.id)
                 elif isinstance(command, Reveal):
                     await run_in_threadpool(hunts.reveal, participant.id, command.target)
                 else:

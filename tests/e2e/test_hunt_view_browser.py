@@ -65,6 +65,33 @@ VISER_WORDS = (
 )
 
 
+# In every frame, before its scripts: the wall-clock time (ms since the epoch) of the first WebGL draw call,
+# kept on the top window. The view's iframe is the only frame that draws: this is its first drawn frame,
+# seen by the test on its own (the page's report of it is the page's code).
+FIRST_DRAW_SCRIPT = """(() => {
+  for (const name of ["WebGLRenderingContext", "WebGL2RenderingContext"]) {
+    const proto = window[name] && window[name].prototype;
+    if (!proto) continue;
+    for (const fn of ["drawArrays", "drawElements", "drawArraysInstanced", "drawElementsInstanced"]) {
+      const original = proto[fn];
+      if (typeof original !== "function") continue;
+      proto[fn] = function (...args) {
+        try { if (!window.top.__firstDrawMs) window.top.__firstDrawMs = Date.now(); } catch (e) {}
+        return original.apply(this, args);
+      };
+    }
+  }
+})();"""
+
+
+def time_left_at_first_draw(page, hunt) -> float:
+    """The hunt's time left when its view first drew (the hunt's clock, mapped onto the browser's)."""
+    first_draw_s = page.evaluate("() => window.__firstDrawMs") / 1000.0
+    assert hunt.clock_started_at is not None, "the clock never started"
+    clock_start_s = time.time() - (time.monotonic() - hunt.clock_started_at)
+    return hunt.episode.resolved.horizon_s - max(first_draw_s - clock_start_s, 0.0)
+
+
 def visible_text_in_view(page) -> str:
     """All text a person could read inside the view's frame (innerText skips what is not rendered)."""
     frame = page.query_selector("#view").content_frame()
@@ -125,6 +152,7 @@ def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, local_app_ser
     )
     assert r.status_code == 201, r.text
     page = browser.new_page(viewport={"width": 800, "height": 600})
+    page.add_init_script(FIRST_DRAW_SCRIPT)  # in the view's iframe too
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(local_app_server.url + "/study/views?pid=V1")
@@ -145,6 +173,11 @@ def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, local_app_ser
         )
         participant = local_app_server.app.state.store.list_participants("views")[0]
         hunt = hub.hunt(participant.id)
+        # the clock starts when the view has drawn: the whole time is left at the first frame (±1 s)
+        page.wait_for_function("() => !!window.__firstDrawMs", timeout=60_000, polling=100)
+        left_s = time_left_at_first_draw(page, hunt)
+        assert left_s >= hunt.episode.resolved.horizon_s - 1.0, (left_s, hunt.clock)
+        print(f"{condition}: {left_s:.2f} s left at the first frame; clock {hunt.clock}")
         if condition in ("money", "fog"):  # an object in reach, some of its features read
             x, y, _ = hunt.pose
             goal = min(hunt.episode.scenario.targets, key=lambda t: math.hypot(t.x_m - x, t.y_m - y))

@@ -1,7 +1,7 @@
 // Step `active` (app/study/steps/active.py): the hunt in 3D, one per condition.
 // Needs from the view: trial, n_trials, condition_text, duration_text, budget, notice, running, fullscreen,
 // class_values, class_labels. Sends: POST /active/start ({viser_path, hud}); then the hunt's websocket
-// (/ws/study/<id>): keys, reveal and classify in, the HUD out; the first-person view is viser's client in
+// (/ws/study/<id>): view_ready (the view drew its first frame), keys, reveal and classify in, the HUD out; the first-person view is viser's client in
 // the iframe, through the relay (viser_path). At the hunt's end: GET /view.
 "use strict";
 window.STEPS = window.STEPS || {};
@@ -26,8 +26,32 @@ window.STEPS = window.STEPS || {};
         style.textContent = "body * { visibility: hidden !important; } canvas { visibility: visible !important; }";
         iframe.contentDocument.head.append(style);
         iframe.classList.add("ready");
+        watchFirstFrame(iframe.contentWindow);
       } catch (e) { /* same origin: never happens */ }
     });
+    // The hunt's clock starts when the view has drawn (app/live/participants.py, "The clock"): the first
+    // animation frame in which viser's WebGL drew anything (its scene is empty until the hunt's view is
+    // sent, and a clear is no draw), reported on the frame after it, once that one was presented. If
+    // this never comes the server starts the clock after a short grace.
+    let viewReady = false;
+    function watchFirstFrame(win) {
+      let drew = false;
+      for (const name of ["WebGLRenderingContext", "WebGL2RenderingContext"]) {
+        const proto = win[name] && win[name].prototype;
+        if (!proto) continue;
+        for (const fn of ["drawArrays", "drawElements", "drawArraysInstanced", "drawElementsInstanced", "drawRangeElements"]) {
+          const original = proto[fn];
+          if (typeof original !== "function") continue;
+          proto[fn] = function (...args) { drew = true; return original.apply(this, args); };
+        }
+      }
+      const poll = () => {
+        if (ended) return;
+        if (!drew) { win.requestAnimationFrame(poll); return; }
+        win.requestAnimationFrame(() => { viewReady = true; send({ type: "view_ready" }); });
+      };
+      win.requestAnimationFrame(poll);
+    }
     iframe.src = `/viser/?websocket=${encodeURIComponent(WS_BASE + started.viser_path)}`;
     const held = new Set();
     let hud = started.hud;
@@ -114,7 +138,7 @@ window.STEPS = window.STEPS || {};
     function connect() {
       ws = new WebSocket(`${WS_BASE}/ws/study/${encodeURIComponent(STUDY)}`);
       ws.onmessage = (ev) => { const m = JSON.parse(ev.data); if (m.type === "hud") { dropped = false; showHud(m); } };
-      ws.onopen = () => { sentKeys = ""; sendKeys(); };
+      ws.onopen = () => { sentKeys = ""; sendKeys(); if (viewReady) send({ type: "view_ready" }); };
       ws.onclose = (ev) => {
         if (ended) return;
         if (ev.code === 4409) return dropped ? abandon() : finish();  // no hunt runs (any more)

@@ -23,6 +23,7 @@ def hunt(store):
     session = store.create_session("participant", "visit", meta={})
     spec = ActiveTrialSpec("p1", session, 0, 0, 0, "human-study", "none", 60.0, 12345, "the hunt")
     h = Hunt(spec, store)
+    h.start_clock("view_ready")  # the clock runs: keys, reveals and classifications count
     yield h
     h.stop()
 

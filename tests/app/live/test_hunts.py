@@ -17,7 +17,7 @@ from websockets.exceptions import ConnectionClosed
 from app.web.settings import Settings
 from tests.app.viser_probe import open_probe
 from tests.app.web.server import LiveServer
-from tests.app.web.study_flow import cookie_header, participant_client, walk_to_active
+from tests.app.web.study_flow import cookie_header, participant_client, view_drawn, walk_to_active
 
 TOKEN = "hunt-workers-experimenter-token-0123"
 PROTOCOL = {
@@ -102,8 +102,8 @@ def test_a_killed_worker_ends_its_hunts_stopped_restarts_and_its_participants_go
             for pid in clients
         }
         try:
-            for view in views.values():
-                view.wait_for(lambda s: "/floor" in s.nodes, timeout_s=30)
+            for pid, view in views.items():
+                view_drawn(view, sockets[pid])
             # keys reach the participant's worker: the camera turns, the HUD's heading follows
             for pid in clients:
                 before = views[pid].snapshot().camera.get("look_at")
@@ -139,7 +139,8 @@ def test_a_killed_worker_ends_its_hunts_stopped_restarts_and_its_participants_go
             assert victim not in hunts.worker_pids()
             r = clients["W1"].post("/api/study/workers/active/start")
             assert r.status_code == 200, r.text
-            # its clock starts when its view is attached: the page opens the viser socket again
+            # the page opens the viser socket again; no hunt socket reports the view drawn (W1's closed at
+            # the end of the first hunt), so the clock starts after the grace
             views["W1"].close()
             views["W1"] = open_probe(
                 server.ws_url + r.json()["viser_path"], extra_headers=headers["W1"], origin=server.url

@@ -69,6 +69,13 @@ def send(ws: Any, **message: Any) -> None:
     ws.send(json.dumps(message))
 
 
+def view_drawn(view: Any, ws: Any, timeout_s: float = 30.0) -> None:
+    """What the page does once its view has drawn its first frame: wait for the hunt's scene in the
+    viser probe `view`, then report it on the hunt's socket `ws` (the hunt's clock starts)."""
+    view.wait_for(lambda s: "/floor" in s.nodes, timeout_s=timeout_s)
+    send(ws, type="view_ready")
+
+
 def steer_keys(pose: tuple[float, float, float], goal_xy: tuple[float, float]) -> tuple[int, int]:
     """(forward, turn) keys that turn the avatar toward `goal_xy`, then walk up to it (test-side truth:
     the page has none)."""
@@ -84,9 +91,9 @@ def play_hunt(
     server: Any, client: httpx.Client, study: str, participant_id: str, timeout_s: float = 60.0
 ) -> dict[str, bool]:
     """Play the participant's current hunt to its end on `server` (a `LiveServer` running its hunts in its
-    own process, `hunt_workers=0`, whose hunts the test may read): attach a first-person view (that starts
-    the clock), walk to the target nearest the start, read its first feature and classify it as the
-    treasure. Returns whether it revealed and classified."""
+    own process, `hunt_workers=0`, whose hunts the test may read): attach a first-person view and report
+    it drawn (that starts the clock), walk to the target nearest the start, read its first feature and
+    classify it as the treasure. Returns whether it revealed and classified."""
     import websockets.sync.client as wsc
 
     from tests.app.viser_probe import open_probe
@@ -98,9 +105,10 @@ def play_hunt(
     headers = {"Cookie": cookie_header(client)}
     revealed = classified = False
     with (
-        open_probe(server.ws_url + started["viser_path"], extra_headers=headers, origin=server.url),
+        open_probe(server.ws_url + started["viser_path"], extra_headers=headers, origin=server.url) as view,
         wsc.connect(f"{server.ws_url}/ws/study/{study}", additional_headers=headers, origin=server.url) as ws,
     ):
+        view_drawn(view, ws)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             try:

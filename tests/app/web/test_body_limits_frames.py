@@ -18,7 +18,7 @@ import websockets.sync.client as wsc
 
 from app.web.bodies import JSON_BODY_BYTES
 from tests.app.viser_probe import open_probe
-from tests.app.web.study_flow import cookie_header, participant_client, send, walk_to_active
+from tests.app.web.study_flow import cookie_header, participant_client, send, view_drawn, walk_to_active
 
 MAX_GAP_S = 0.2
 POSTING_S = 4.0
@@ -100,7 +100,7 @@ def test_frames_keep_flowing_while_the_largest_bodies_are_posted(
             f"{local_server.ws_url}/ws/study/frames", additional_headers=headers, origin=local_server.url
         ) as ws,
     ):
-        probe.wait_for(lambda s: "/floor" in s.nodes, timeout_s=30)
+        view_drawn(probe, ws)
         hold_turn(ws, 1.0)  # the camera turns every tick
         poster = _start_poster(local_server.url, tmp_path, settings.max_upload_bytes)
         try:

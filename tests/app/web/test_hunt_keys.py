@@ -14,7 +14,7 @@ import websockets.sync.client as wsc
 
 from app.live.participants import KEY_HOLD_S, KEY_REFRESH_MS
 from tests.app.viser_probe import open_probe
-from tests.app.web.study_flow import cookie_header, participant_client, send, walk_to_active
+from tests.app.web.study_flow import cookie_header, participant_client, send, view_drawn, walk_to_active
 
 HORIZON_S = 4
 PROTOCOL = {
@@ -53,11 +53,12 @@ def play(live_server, study, script):
         with (
             open_probe(
                 live_server.ws_url + started["viser_path"], extra_headers=headers, origin=live_server.url
-            ),
+            ) as view,
             wsc.connect(
                 f"{live_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=live_server.url
             ) as ws,
         ):
+            view_drawn(view, ws)
             deadline = time.monotonic() + 30
             while not json.loads(ws.recv(timeout=30)).get("started"):
                 assert time.monotonic() < deadline, "the hunt's clock never started"
@@ -136,6 +137,9 @@ def test_a_flood_of_keys_reaches_the_hunt_throttled_and_its_last_state_is_kept(l
             f"{local_server.ws_url}/ws/study/keys", additional_headers=headers, origin=local_server.url
         ) as ws:
             ws.recv(timeout=30)
+            # no view here to report drawn: its clock is started as the page's report would (keys before
+            # the clock starts do nothing, and what counts here is what reaches a running hunt)
+            hunts.local_hub.hunt(participant.id).start_clock("view_ready")
             states = [(1, 0), (0, 1), (-1, 0), (1, -1)]
             t0 = time.monotonic()
             for i in range(2000):

@@ -14,7 +14,7 @@ import websockets.sync.client as wsc
 
 from app.live.first_person import FOG_NEAR_FRACTION, FOG_RGB, _linear_rgb
 from tests.app.viser_probe import open_probe
-from tests.app.web.study_flow import cookie_header, participant_client, send, walk_to_active
+from tests.app.web.study_flow import cookie_header, participant_client, send, view_drawn, walk_to_active
 
 
 def protocol(condition: str) -> dict:
@@ -79,11 +79,12 @@ def test_touching_a_wall_and_the_heading_reach_the_hud(local_server, admin_heade
     huds = []
     with (
         contextlib.closing(client),
-        open_probe(local_server.ws_url + path, extra_headers=headers, origin=local_server.url),
+        open_probe(local_server.ws_url + path, extra_headers=headers, origin=local_server.url) as probe,
         wsc.connect(
             f"{local_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=local_server.url
         ) as ws,
     ):
+        view_drawn(probe, ws)
         deadline = time.monotonic() + 15
         while time.monotonic() < deadline:  # face the wall at x = 0 (test-side truth), walk into it
             try:
@@ -113,6 +114,7 @@ def test_a_label_counts_the_features_read(local_server, admin_headers):
             f"{local_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=local_server.url
         ) as ws,
     ):
+        view_drawn(probe, ws)
         x, y, _ = hunt.pose
         goal = min(hunt.episode.scenario.targets, key=lambda t: math.hypot(t.x_m - x, t.y_m - y))
         label = None

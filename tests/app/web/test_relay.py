@@ -18,7 +18,7 @@ import websockets.sync.client as wsc
 from app.live import viser_internals
 from app.web import relay
 from tests.app.viser_probe import camera_message, decode_frame, open_probe
-from tests.app.web.study_flow import cookie_header, participant_client, walk_to_active
+from tests.app.web.study_flow import cookie_header, participant_client, view_drawn, walk_to_active
 
 PROTOCOL = {
     "format": "treasurehunt-protocol/1",
@@ -134,7 +134,7 @@ def test_a_frame_bomb_is_refused_before_decoding_and_everyone_else_is_still_serv
                 f"{live_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=live_server.url
             ) as app_socket,
         ):
-            view.wait_for(lambda s: "/floor" in s.nodes, timeout_s=20)
+            view_drawn(view, app_socket, timeout_s=20)
             # the victim turns on the spot: the view gets a frame with a new camera each 1/30 s (a view
             # whose camera and scene do not change is sent nothing)
             app_socket.send(json.dumps({"type": "keys", "forward": 0, "turn": 1}))

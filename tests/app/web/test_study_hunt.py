@@ -23,6 +23,7 @@ from tests.app.web.study_flow import (
     participant_client,
     send,
     steer_keys,
+    view_drawn,
     walk_to_active,
 )
 
@@ -87,6 +88,7 @@ def test_a_fogged_trial_sends_nothing_hidden(local_server, study, admin_headers)
                 f"{local_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=local_server.url
             ) as ws,
         ):
+            view_drawn(probe, ws)
             revealed = classified = False
             deadline = time.monotonic() + 30
             while time.monotonic() < deadline:
