@@ -7,6 +7,7 @@ the same clock as the server's process)."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
 import json
 import sys
@@ -96,12 +97,18 @@ async def _one_participant(spec: ClientSpec, i: int, deadline: float) -> ClientR
     done = asyncio.Event()
 
     async def read_viser() -> None:
+        drawn = False
         try:
             async for frame in viser:
                 t = time.monotonic()
                 rec.frame_t.append(t)
                 try:
-                    if any(m.get("type") in CAMERA_TYPES for m in decode_frame(frame).messages):
+                    messages = decode_frame(frame).messages
+                    if not drawn and any(m.get("name") == "/floor" for m in messages):
+                        drawn = True  # the hunt's scene is here: report it drawn, as the page does
+                        with contextlib.suppress(ConnectionClosed):
+                            await app.send(json.dumps({"type": "view_ready"}))
+                    if any(m.get("type") in CAMERA_TYPES for m in messages):
                         rec.camera_frame_t.append(t)
                 except ValueError as e:
                     rec.errors.append(f"viser frame: {e}")

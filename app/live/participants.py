@@ -27,13 +27,15 @@ serialises and compresses what they queued (`_tick`, `viser_internals.event_loop
 
 The clock: a hunt's view is drawn into the first viser client that attaches (its first camera report),
 but its clock (time left, the first step) starts only when the page reports that the view has drawn its
-first frame (`view_ready`, the hunt socket's `{"type": "view_ready"}`), or `VIEW_GRACE_S` after that
-attachment if no report comes, whichever is first; its first step then falls in the frame of the step
-period the fewest hunts step in (`_step_phase`). On software WebGL the first frame came seconds after the
-attachment, and those seconds were the participant's. Until the clock starts keys, reveals and
-classifications do nothing. The first step row records how the clock started (`clock`: `started_by`
-`view_ready` or `grace`, `after_view_s` since the attachment). A participant who never reports (or
-delays it) sees the start view, standing still, for at most the grace: so the grace is short.
+first frame of that scene (`view_ready`, the hunt socket's `{"type": "view_ready"}`; the HUD's
+`view_attached` tells the page the scene was sent, as viser's client draws its empty scene before), or
+`VIEW_GRACE_S` after that attachment if no report comes, whichever is first; its first step then falls
+in the frame of the step period the fewest hunts step in (`_step_phase`). On software WebGL the first
+frame came seconds after the attachment, and those seconds were the participant's. Until the clock
+starts keys, reveals and classifications do nothing. The first step row records how the clock
+started (`clock`: `started_by` `view_ready` or `grace`, `after_view_s` since the attachment). A
+participant who never reports (or delays it) sees the start view, standing still, for at most the
+grace: so the grace is short.
 
 Keys expire: a keys message holds for `KEY_HOLD_S` of the hunt's clock. The page repeats it every
 `KEY_REFRESH_MS` while a key is held; a step scheduled more than `KEY_HOLD_S` after the last keys message
@@ -218,6 +220,7 @@ class Hunt:
         self.views[client.client_id] = view
         if self.attached_at is None:
             self.attached_at = time.monotonic()
+            self.publish()  # the page waits for this to know that its next drawn frame shows the scene
 
     def start_clock(self, started_by: str, start_at: Callable[[float], float] | None = None) -> bool:
         """Start the clock (`started_by`: "view_ready" or "grace"): the first step at `start_at(dt_s)`
@@ -300,6 +303,7 @@ class Hunt:
         return {
             "type": "hud",
             "started": self.started,
+            "view_attached": self.attached_at is not None,
             "time_left_s": round(max(horizon - self.t_s, 0.0), 1),
             "budget_left": obs.budget_left,
             "spent": obs.spent,

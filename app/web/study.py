@@ -110,6 +110,7 @@ class Hud(BaseModel):
     model_config = ConfigDict(extra="allow")
     type: Literal["hud"]
     started: bool
+    view_attached: bool  # the hunt's scene was sent to the page's view: its next drawn frame shows it
     time_left_s: float
     budget_left: int | None
     spent: int

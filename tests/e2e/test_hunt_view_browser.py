@@ -65,10 +65,10 @@ VISER_WORDS = (
 )
 
 
-# In every frame, before its scripts: the wall-clock time (ms since the epoch) of the first WebGL draw call,
-# kept on the top window. The view's iframe is the only frame that draws: this is its first drawn frame,
-# seen by the test on its own (the page's report of it is the page's code).
-FIRST_DRAW_SCRIPT = """(() => {
+# In every frame, before its scripts: the wall-clock times (ms since the epoch) of WebGL draw calls, at
+# most one per 20 ms, kept on the top window. The view's iframe is the only frame that draws; the test
+# finds its first frame of the hunt's scene on its own (the page's report of it is the page's code).
+DRAWS_SCRIPT = """(() => {
   for (const name of ["WebGLRenderingContext", "WebGL2RenderingContext"]) {
     const proto = window[name] && window[name].prototype;
     if (!proto) continue;
@@ -76,20 +76,29 @@ FIRST_DRAW_SCRIPT = """(() => {
       const original = proto[fn];
       if (typeof original !== "function") continue;
       proto[fn] = function (...args) {
-        try { if (!window.top.__firstDrawMs) window.top.__firstDrawMs = Date.now(); } catch (e) {}
+        try {
+          const top = window.top, now = Date.now(), draws = (top.__drawsMs = top.__drawsMs || []);
+          if (draws.length < 5000 && (!draws.length || now - draws[draws.length - 1] >= 20)) draws.push(now);
+        } catch (e) {}
         return original.apply(this, args);
       };
     }
   }
 })();"""
+SCENE_TRAVEL_S = 0.1  # the scene leaves the server at the view's attachment and crosses the relay first
 
 
 def time_left_at_first_draw(page, hunt) -> float:
-    """The hunt's time left when its view first drew (the hunt's clock, mapped onto the browser's)."""
-    first_draw_s = page.evaluate("() => window.__firstDrawMs") / 1000.0
-    assert hunt.clock_started_at is not None, "the clock never started"
-    clock_start_s = time.time() - (time.monotonic() - hunt.clock_started_at)
-    return hunt.episode.resolved.horizon_s - max(first_draw_s - clock_start_s, 0.0)
+    """The hunt's time left when its view first drew the hunt's scene: the first draw call more than
+    SCENE_TRAVEL_S after the server attached the view (viser's client draws its empty scene before),
+    the hunt's clocks mapped onto the browser's."""
+    assert hunt.clock_started_at is not None and hunt.attached_at is not None, "the clock never started"
+    to_wall_s = time.time() - time.monotonic()
+    attached_s = hunt.attached_at + to_wall_s
+    draws_s = [ms / 1000.0 for ms in page.evaluate("() => window.__drawsMs || []")]
+    first_s = min((t for t in draws_s if t > attached_s + SCENE_TRAVEL_S), default=None)
+    assert first_s is not None, "the view never drew after it was attached"
+    return hunt.episode.resolved.horizon_s - max(first_s - (hunt.clock_started_at + to_wall_s), 0.0)
 
 
 def visible_text_in_view(page) -> str:
@@ -152,7 +161,7 @@ def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, local_app_ser
     )
     assert r.status_code == 201, r.text
     page = browser.new_page(viewport={"width": 800, "height": 600})
-    page.add_init_script(FIRST_DRAW_SCRIPT)  # in the view's iframe too
+    page.add_init_script(DRAWS_SCRIPT)  # in the view's iframe too
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(local_app_server.url + "/study/views?pid=V1")
@@ -174,7 +183,6 @@ def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, local_app_ser
         participant = local_app_server.app.state.store.list_participants("views")[0]
         hunt = hub.hunt(participant.id)
         # the clock starts when the view has drawn: the whole time is left at the first frame (±1 s)
-        page.wait_for_function("() => !!window.__firstDrawMs", timeout=60_000, polling=100)
         left_s = time_left_at_first_draw(page, hunt)
         assert left_s >= hunt.episode.resolved.horizon_s - 1.0, (left_s, hunt.clock)
         print(f"{condition}: {left_s:.2f} s left at the first frame; clock {hunt.clock}")

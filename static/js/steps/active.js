@@ -29,12 +29,18 @@ window.STEPS = window.STEPS || {};
         watchFirstFrame(iframe.contentWindow);
       } catch (e) { /* same origin: never happens */ }
     });
-    // The hunt's clock starts when the view has drawn (app/live/participants.py, "The clock"): the first
-    // animation frame in which viser's WebGL drew anything (its scene is empty until the hunt's view is
-    // sent, and a clear is no draw), reported on the frame after it, once that one was presented. If
-    // this never comes the server starts the clock after a short grace.
+    // The hunt's clock starts when the view has drawn (app/live/participants.py, "The clock"). viser's
+    // client draws its empty scene before the hunt's arrives, so a draw counts only in an animation frame
+    // that began after the HUD said the scene was sent (`view_attached`), one frame later still (the scene's
+    // messages and the HUD travel on different sockets); the report goes on the frame after that draw,
+    // once it was presented. The draw functions are wrapped as soon as the frame's new document exists. If
+    // no report comes the server starts the clock after a short grace.
     let viewReady = false;
+    let attachedFrame = null;  // the frame number from which a draw shows the hunt's scene
+    let frameNo = 0;
     function watchFirstFrame(win) {
+      if (!win || win.__huntWatched || !String(win.location.href).includes("/viser/")) return false;
+      win.__huntWatched = true;
       let drew = false;
       for (const name of ["WebGLRenderingContext", "WebGL2RenderingContext"]) {
         const proto = win[name] && win[name].prototype;
@@ -42,16 +48,25 @@ window.STEPS = window.STEPS || {};
         for (const fn of ["drawArrays", "drawElements", "drawArraysInstanced", "drawElementsInstanced", "drawRangeElements"]) {
           const original = proto[fn];
           if (typeof original !== "function") continue;
-          proto[fn] = function (...args) { drew = true; return original.apply(this, args); };
+          proto[fn] = function (...args) {
+            if (attachedFrame !== null && frameNo >= attachedFrame) drew = true;
+            return original.apply(this, args);
+          };
         }
       }
       const poll = () => {
         if (ended) return;
+        frameNo += 1;
+        if (frameNo === attachedFrame) win.dispatchEvent(new win.Event("resize"));  // a draw, even on demand
         if (!drew) { win.requestAnimationFrame(poll); return; }
         win.requestAnimationFrame(() => { viewReady = true; send({ type: "view_ready" }); });
       };
       win.requestAnimationFrame(poll);
+      return true;
     }
+    const early = setInterval(() => {  // the new document, as soon as it replaces the old one
+      try { if (ended || watchFirstFrame(iframe.contentWindow)) clearInterval(early); } catch (e) { /* not yet */ }
+    }, 5);
     iframe.src = `/viser/?websocket=${encodeURIComponent(WS_BASE + started.viser_path)}`;
     const held = new Set();
     let hud = started.hud;
@@ -132,6 +147,7 @@ window.STEPS = window.STEPS || {};
       }
       document.getElementById("contact").hidden = !h.contact || !!h.ended;
       hint.hidden = h.started;
+      if (h.view_attached && attachedFrame === null) attachedFrame = frameNo + 2;
       if (h.ended && !ended) finish(h.ended);
     }
     let dropped = false;  // the socket broke (network or server gone): a hunt found gone then was not ended by time

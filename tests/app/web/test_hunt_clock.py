@@ -80,6 +80,7 @@ def test_a_page_that_reports_its_first_frame_late_gets_its_full_time_from_then(
         with wsc.connect(
             f"{local_server.ws_url}/ws/study/{study}", additional_headers=headers, origin=local_server.url
         ) as ws:
+            assert not _huds_until(ws, lambda h: True, timeout_s=10)[-1]["view_attached"]
             send(ws, type="view_ready")  # before any view is drawn: nothing can have been seen
             time.sleep(0.3)
             assert not hunt.started
@@ -88,6 +89,8 @@ def test_a_page_that_reports_its_first_frame_late_gets_its_full_time_from_then(
             ) as view:
                 view.wait_for(lambda s: "/floor" in s.nodes, timeout_s=30)  # the scene is there
                 attached = time.monotonic()
+                # the page learns that the scene was sent: its next drawn frame shows it
+                _huds_until(ws, lambda h: h["view_attached"] and not h["started"], timeout_s=10)
                 send(ws, type="keys", forward=1, turn=0)  # a participant eager to go: nothing moves
                 send(ws, type="reveal", target="A")
                 time.sleep(report_after_s)
