@@ -65,6 +65,42 @@ VISER_WORDS = (
 )
 
 
+# In every frame, before its scripts: the wall-clock times (ms since the epoch) of WebGL draw calls, at
+# most one per 20 ms, kept on the top window. The view's iframe is the only frame that draws; the test
+# finds its first frame of the hunt's scene on its own (the page's report of it is the page's code).
+DRAWS_SCRIPT = """(() => {
+  for (const name of ["WebGLRenderingContext", "WebGL2RenderingContext"]) {
+    const proto = window[name] && window[name].prototype;
+    if (!proto) continue;
+    for (const fn of ["drawArrays", "drawElements", "drawArraysInstanced", "drawElementsInstanced"]) {
+      const original = proto[fn];
+      if (typeof original !== "function") continue;
+      proto[fn] = function (...args) {
+        try {
+          const top = window.top, now = Date.now(), draws = (top.__drawsMs = top.__drawsMs || []);
+          if (draws.length < 5000 && (!draws.length || now - draws[draws.length - 1] >= 20)) draws.push(now);
+        } catch (e) {}
+        return original.apply(this, args);
+      };
+    }
+  }
+})();"""
+SCENE_TRAVEL_S = 0.1  # the scene leaves the server at the view's attachment and crosses the relay first
+
+
+def time_left_at_first_draw(page, hunt) -> float:
+    """The hunt's time left when its view first drew the hunt's scene: the first draw call more than
+    SCENE_TRAVEL_S after the server attached the view (viser's client draws its empty scene before),
+    the hunt's clocks mapped onto the browser's."""
+    assert hunt.clock_started_at is not None and hunt.attached_at is not None, "the clock never started"
+    to_wall_s = time.time() - time.monotonic()
+    attached_s = hunt.attached_at + to_wall_s
+    draws_s = [ms / 1000.0 for ms in page.evaluate("() => window.__drawsMs || []")]
+    first_s = min((t for t in draws_s if t > attached_s + SCENE_TRAVEL_S), default=None)
+    assert first_s is not None, "the view never drew after it was attached"
+    return hunt.episode.resolved.horizon_s - max(first_s - (hunt.clock_started_at + to_wall_s), 0.0)
+
+
 def visible_text_in_view(page) -> str:
     """All text a person could read inside the view's frame (innerText skips what is not rendered)."""
     frame = page.query_selector("#view").content_frame()
@@ -125,6 +161,7 @@ def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, local_app_ser
     )
     assert r.status_code == 201, r.text
     page = browser.new_page(viewport={"width": 800, "height": 600})
+    page.add_init_script(DRAWS_SCRIPT)  # in the view's iframe too
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(local_app_server.url + "/study/views?pid=V1")
@@ -145,6 +182,10 @@ def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, local_app_ser
         )
         participant = local_app_server.app.state.store.list_participants("views")[0]
         hunt = hub.hunt(participant.id)
+        # the clock starts when the view has drawn: the whole time is left at the first frame (±1 s)
+        left_s = time_left_at_first_draw(page, hunt)
+        assert left_s >= hunt.episode.resolved.horizon_s - 1.0, (left_s, hunt.clock)
+        print(f"{condition}: {left_s:.2f} s left at the first frame; clock {hunt.clock}")
         if condition in ("money", "fog"):  # an object in reach, some of its features read
             x, y, _ = hunt.pose
             goal = min(hunt.episode.scenario.targets, key=lambda t: math.hypot(t.x_m - x, t.y_m - y))

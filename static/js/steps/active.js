@@ -1,7 +1,7 @@
 // Step `active` (app/study/steps/active.py): the hunt in 3D, one per condition.
 // Needs from the view: trial, n_trials, condition_text, duration_text, budget, notice, running, fullscreen,
 // class_values, class_labels. Sends: POST /active/start ({viser_path, hud}); then the hunt's websocket
-// (/ws/study/<id>): keys, reveal and classify in, the HUD out; the first-person view is viser's client in
+// (/ws/study/<id>): view_ready (the view drew its first frame), keys, reveal and classify in, the HUD out; the first-person view is viser's client in
 // the iframe, through the relay (viser_path). At the hunt's end: GET /view.
 "use strict";
 window.STEPS = window.STEPS || {};
@@ -26,8 +26,47 @@ window.STEPS = window.STEPS || {};
         style.textContent = "body * { visibility: hidden !important; } canvas { visibility: visible !important; }";
         iframe.contentDocument.head.append(style);
         iframe.classList.add("ready");
+        watchFirstFrame(iframe.contentWindow);
       } catch (e) { /* same origin: never happens */ }
     });
+    // The hunt's clock starts when the view has drawn (app/live/participants.py, "The clock"). viser's
+    // client draws its empty scene before the hunt's arrives, so a draw counts only in an animation frame
+    // that began after the HUD said the scene was sent (`view_attached`), one frame later still (the scene's
+    // messages and the HUD travel on different sockets); the report goes on the frame after that draw,
+    // once it was presented. The draw functions are wrapped as soon as the frame's new document exists. If
+    // no report comes the server starts the clock after a short grace.
+    let viewReady = false;
+    let attachedFrame = null;  // the frame number from which a draw shows the hunt's scene
+    let frameNo = 0;
+    function watchFirstFrame(win) {
+      if (!win || win.__huntWatched || !String(win.location.href).includes("/viser/")) return false;
+      win.__huntWatched = true;
+      let drew = false;
+      for (const name of ["WebGLRenderingContext", "WebGL2RenderingContext"]) {
+        const proto = win[name] && win[name].prototype;
+        if (!proto) continue;
+        for (const fn of ["drawArrays", "drawElements", "drawArraysInstanced", "drawElementsInstanced", "drawRangeElements"]) {
+          const original = proto[fn];
+          if (typeof original !== "function") continue;
+          proto[fn] = function (...args) {
+            if (attachedFrame !== null && frameNo >= attachedFrame) drew = true;
+            return original.apply(this, args);
+          };
+        }
+      }
+      const poll = () => {
+        if (ended) return;
+        frameNo += 1;
+        if (frameNo === attachedFrame) win.dispatchEvent(new win.Event("resize"));  // a draw, even on demand
+        if (!drew) { win.requestAnimationFrame(poll); return; }
+        win.requestAnimationFrame(() => { viewReady = true; send({ type: "view_ready" }); });
+      };
+      win.requestAnimationFrame(poll);
+      return true;
+    }
+    const early = setInterval(() => {  // the new document, as soon as it replaces the old one
+      try { if (ended || watchFirstFrame(iframe.contentWindow)) clearInterval(early); } catch (e) { /* not yet */ }
+    }, 5);
     iframe.src = `/viser/?websocket=${encodeURIComponent(WS_BASE + started.viser_path)}`;
     const held = new Set();
     let hud = started.hud;
@@ -108,13 +147,14 @@ window.STEPS = window.STEPS || {};
       }
       document.getElementById("contact").hidden = !h.contact || !!h.ended;
       hint.hidden = h.started;
+      if (h.view_attached && attachedFrame === null) attachedFrame = frameNo + 2;
       if (h.ended && !ended) finish(h.ended);
     }
     let dropped = false;  // the socket broke (network or server gone): a hunt found gone then was not ended by time
     function connect() {
       ws = new WebSocket(`${WS_BASE}/ws/study/${encodeURIComponent(STUDY)}`);
       ws.onmessage = (ev) => { const m = JSON.parse(ev.data); if (m.type === "hud") { dropped = false; showHud(m); } };
-      ws.onopen = () => { sentKeys = ""; sendKeys(); };
+      ws.onopen = () => { sentKeys = ""; sendKeys(); if (viewReady) send({ type: "view_ready" }); };
       ws.onclose = (ev) => {
         if (ended) return;
         if (ev.code === 4409) return dropped ? abandon() : finish();  // no hunt runs (any more)
