@@ -20,6 +20,7 @@ from app.store.records import (
     UnknownRecord,
     UnknownSession,
     UnknownStudy,
+    normalise_pid,
 )
 from app.store.sink import EpisodeSink
 from app.store.store import Store
@@ -42,4 +43,5 @@ __all__ = [
     "UnknownSession",
     "UnknownStudy",
     "database_url_for",
+    "normalise_pid",
 ]

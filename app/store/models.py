@@ -59,7 +59,8 @@ SESSION_KINDS = ("watch", "import", "run", "participant")
 # without the experimenter token; the sessions list shows the lab's unless asked (docs/app.md, Security)
 SESSION_SOURCES = ("lab", "anonymous")
 DECISION_KINDS = ("observe", "classify")
-EVENT_KINDS = ("device", "fullscreen", "attention", "debrief")  # participant_events.kind
+# participant_events.kind; `reentry`: an entry (consent agreed again) that found the person already enrolled
+EVENT_KINDS = ("device", "fullscreen", "attention", "debrief", "reentry")
 SIDES = passive_log.SIDES
 
 # Named constraints, so that a later migration can drop or alter them on every backend.

@@ -13,7 +13,14 @@ from sqlalchemy.orm import Session
 
 from app.store.base import StoreBase, json_value
 from app.store.models import EVENT_KINDS, ParticipantEventRow, ParticipantRow, SessionRow, StudyRow, utcnow
-from app.store.records import Participant, ParticipantEvent, Study, UnknownParticipant, UnknownStudy
+from app.store.records import (
+    Participant,
+    ParticipantEvent,
+    Study,
+    UnknownParticipant,
+    UnknownStudy,
+    normalise_pid,
+)
 
 
 class StudiesAndParticipants(StoreBase):
@@ -53,7 +60,9 @@ class StudiesAndParticipants(StoreBase):
         recruitment: Mapping[str, str] | None = None,
     ) -> str:
         """A new participant's id (`participant_id`, or 32 hex digits) in the study; `pilot` marks the
-        experimenter's preview, `recruitment` keeps the recruitment service's parameters."""
+        experimenter's preview, `recruitment` keeps the recruitment service's parameters; both are kept as
+        they came (the experimenter's list and a redirect's `{pid}` show them so), and `participant_by_pid`
+        compares them normalised."""
         recruitment = None if recruitment is None else json_value(dict(recruitment), "recruitment")
         participant_id = participant_id or secrets.token_hex(16)
         with self._tx(write=True) as s:
@@ -127,21 +136,28 @@ class StudiesAndParticipants(StoreBase):
         with self._tx(write=True) as s:
             set_participant(s, participant_id, progress=progress, token_hash=token_hash, finished=finished)
 
-    def participant_by_pid(self, study_id: str, external_pid: str) -> Participant | None:
-        """The study's first participant (deleted ones aside) who entered with this recruitment id."""
+    def participant_by_pid(self, study_id: str, external_pid: str | None) -> Participant | None:
+        """The study's first participant (deleted ones aside) who entered with this recruitment id, the
+        two compared normalised (`normalise_pid`: " P-1" finds "p-1", and records stored before ids were
+        compared so are found too); None for an id that normalises to nothing."""
+        wanted = normalise_pid(external_pid)
+        if wanted is None:
+            return None
         with self._tx() as s:
+            # in Python, not SQL: NFKC and case-folding are Unicode's, which no backend's lower() matches
             stmt = (
-                select(ParticipantRow)
+                select(ParticipantRow.id, ParticipantRow.external_pid)
                 .where(
                     ParticipantRow.study_id == study_id,
-                    ParticipantRow.external_pid == external_pid,
+                    ParticipantRow.external_pid.is_not(None),
                     ParticipantRow.deleted_at.is_(None),
                 )
                 .order_by(ParticipantRow.created_at, ParticipantRow.id)
-                .limit(1)
             )
-            r = s.scalar(stmt)
-            return None if r is None else _participant(r)
+            for participant_id, pid in s.execute(stmt):
+                if normalise_pid(pid) == wanted:
+                    return _participant(s.get_one(ParticipantRow, participant_id))
+            return None
 
     def exclude_participant(self, participant_id: str, *, by: str, reason: str) -> Participant:
         """Mark the participant excluded from analysis (now, by whom, why); their data stay. Excluding

@@ -6,6 +6,7 @@ the fitting code); it checks its fields when it is made, so a bad trial is refus
 
 from __future__ import annotations
 
+import unicodedata
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
@@ -101,6 +102,18 @@ class Study:
     protocol: Any
     is_open: bool
     created_at: datetime
+
+
+def normalise_pid(pid: str | None) -> str | None:
+    """A recruitment id as the study's identity of a person: Unicode NFKC (a full-width "Ｐ" is "P"),
+    format characters (zero-width spaces and joiners) removed, surrounding whitespace stripped, case-folded
+    ("5F3A " and "5f3a" are one person); None when nothing is left. Recruitment services' ids (Prolific's
+    24 hex digits, SONA's numbers) carry no meaning in case or padding, so folding them merges no two
+    people, while leaving them apart lets one person enter as several."""
+    if pid is None:
+        return None
+    text = "".join(c for c in unicodedata.normalize("NFKC", pid) if unicodedata.category(c) != "Cf")
+    return text.strip().casefold() or None
 
 
 @dataclass(frozen=True)

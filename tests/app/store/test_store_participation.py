@@ -9,6 +9,7 @@ from datetime import UTC, datetime
 
 import pytest
 from sqlalchemy import create_engine, text
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.pool import NullPool
 
 from app.exports.tables import export_csv
@@ -160,3 +161,46 @@ def test_upgrading_a_sqlite_database_with_data_from_0003_keeps_every_row(tmp_pat
         assert t.draw is None and not t.late and t.server_ms is None
         assert store.get_participant("p").excluded_at is None
     assert count_rows(url, "step_rows") == 1
+
+
+def test_a_recruitment_id_is_kept_as_it_came_and_found_normalised(store):
+    study = store.create_study("S")
+    other = store.create_study("T")
+    store.create_participant(other, external_pid="5f3a9c2b")  # another study's is another person
+    p = store.create_participant(study, external_pid=" \u200b5F3A9C2B ")
+    assert store.get_participant(p).external_pid == " \u200b5F3A9C2B "  # the experimenter sees what came
+    for variant in ("5f3a9c2b", "5F3A9C2B", "5f3a9c2b\t", "\uff15f3a9c2b"):  # \uff15: a full-width 5
+        assert store.participant_by_pid(study, variant).id == p, variant
+    assert store.participant_by_pid(study, "5f3a9c2") is None
+    store.create_participant(study, external_pid="  ")
+    assert store.participant_by_pid(study, "  ") is None and store.participant_by_pid(study, None) is None
+
+
+def test_upgrading_to_0009_keeps_events_and_the_database_takes_reentry_and_no_unknown_kind(db_url):
+    migrate.upgrade(db_url, "0008")
+    engine = create_engine(db_url, poolclass=NullPool)
+    now = "2026-12-18 05:00:00"
+    insert_event = text(
+        "INSERT INTO participant_events (participant_id, kind, step, data, created_at) "
+        "VALUES ('p', :kind, 1, '{}', :t)"
+    )
+    try:
+        with engine.begin() as conn:
+            conn.execute(text("INSERT INTO studies VALUES ('s', 'S', '{}', true, :t)"), {"t": now})
+            conn.execute(
+                text("INSERT INTO participants (id, study_id, created_at) VALUES ('p', 's', :t)"), {"t": now}
+            )
+            conn.execute(insert_event, {"kind": "device", "t": now})
+        migrate.upgrade(db_url, "0009")
+        with engine.begin() as conn:
+            conn.execute(insert_event, {"kind": "reentry", "t": now})  # the app's check aside
+        with pytest.raises(IntegrityError), engine.begin() as conn:
+            conn.execute(insert_event, {"kind": "rerolled", "t": now})
+        with engine.connect() as conn:
+            kinds = sorted(conn.execute(text("SELECT kind FROM participant_events")).scalars())
+        assert kinds == ["device", "reentry"]
+        migrate.downgrade(db_url, "0008")  # reentry events go: the old constraint refuses them
+        with engine.connect() as conn:
+            assert list(conn.execute(text("SELECT kind FROM participant_events")).scalars()) == ["device"]
+    finally:
+        engine.dispose()
