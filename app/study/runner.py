@@ -28,11 +28,19 @@ a crash never leaves an answered trial current (to be answered twice). Hidden dr
 The server's clock (`_now_ms`, wall time: issue and receipt may be stamped by different app processes on
 one database) is read here and handed to the kinds.
 
-Participation: a second entry with a recruitment id (`pid`) already in the study resumes that participant
-(a new token; the old browser's is void) or is refused (`Refused`), as the protocol's `on_repeat_pid`
-says; it is never a new participant. A participant who finished, was excluded or deleted is refused.
+Participation (one person, one record): an entry is someone already enrolled when the browser holds a
+session of theirs (`token`, whatever pid it brings: a new pid from the same browser is no new person), or
+else when its recruitment id is one the study has seen. The recruitment id is Prolific's `PROLIFIC_PID`
+when it came, else the `pid`, compared normalised (`app.store.normalise_pid`: NFKC, zero-width characters
+removed, whitespace stripped, case-folded). The same browser always resumes; a recruitment id from another
+browser resumes (a new token; the old browser's is void) or is refused (`Refused`), as the protocol's
+`on_repeat_pid` says. A participant who finished or was excluded is refused. Either way it is never a new
+participant, and the attempt is stored as their `reentry` event: how it was known, whether the pid and
+PROLIFIC_PID it brought were none, the same, a variant or another id (never the ids: events are
+exported), and what happened.
 The balanced assignment counts, per group, the participants who finished or whose progress changed within
-the protocol's `assignment_timeout_s`, leaving out excluded and deleted ones.
+the protocol's `assignment_timeout_s`, leaving out excluded and deleted ones: an entry abandoned at its
+first step stops counting once that time has passed.
 """
 
 from __future__ import annotations
@@ -46,7 +54,7 @@ from collections.abc import Mapping
 from datetime import UTC, datetime, timedelta
 from typing import Any, Literal
 
-from app.store import Participant, Store, UnknownStudy
+from app.store import Participant, Store, UnknownStudy, normalise_pid
 from app.study.draws import new_secret
 from app.study.errors import InvalidInput, NotCurrent, Refused, StudyClosed
 from app.study.progress import Progress
@@ -62,6 +70,18 @@ __all__ = ["CRASH_END_REASON", "ActiveTrialSpec", "NotCurrent", "Refused", "Stud
 
 def _now_ms() -> float:
     return time.time() * 1000.0
+
+
+def _compared(brought: str | None, own: str | None) -> Literal["none", "same", "variant", "other"]:
+    """A recruitment id a re-entry brought, next to the participant's own: `none` brought, the `same`,
+    a `variant` of it (the same once normalised: upper-cased, padded), or an `other`."""
+    if normalise_pid(brought) is None:
+        return "none"
+    if brought == own:
+        return "same"
+    if normalise_pid(brought) == normalise_pid(own):
+        return "variant"
+    return "other"
 
 
 def token_hash(token: str) -> str:
@@ -112,24 +132,34 @@ class StudyRunner:
         *,
         pilot: bool = False,
         recruitment: Mapping[str, str] | None = None,
+        token: str | None = None,
     ) -> tuple[Participant, str]:
         """`pilot`: the experimenter's preview (the web layer checks the token): it may enter a closed
         study, counts for no group's balance, and its data is left out of exports by default.
         `recruitment`: the recruitment service's parameters (`RECRUITMENT_PARAMS`), kept with the
-        participant; Prolific's PROLIFIC_PID is the external pid when no pid is given."""
+        participant as they came; Prolific's PROLIFIC_PID, when present, is the recruitment id (the `pid`
+        only when it is absent: a pid beside it re-rolls nothing). `token`: the session this browser
+        already holds, if any (module docstring: Participation)."""
         recruitment = {k: v for k, v in (recruitment or {}).items() if v}
         unknown = sorted(set(recruitment) - set(RECRUITMENT_PARAMS))
         if unknown:
             raise InvalidInput(f"recruitment parameters must be among {RECRUITMENT_PARAMS}, got {unknown}")
         if any(not isinstance(v, str) or len(v) > 200 for v in recruitment.values()):
             raise InvalidInput("each recruitment parameter must be a string of at most 200 characters")
-        external_pid = external_pid or recruitment.get("PROLIFIC_PID")
         if consent is not True:
             raise InvalidInput("consent is required to take part: nothing is stored without it")
         if external_pid is not None and (
             not isinstance(external_pid, str) or len(external_pid) > 200 or "\x00" in external_pid
         ):
             raise InvalidInput("pid must be a string of at most 200 characters, without NUL")
+        if any("\x00" in v for v in recruitment.values()):
+            raise InvalidInput("recruitment parameters must not hold NUL")
+        brought = {"pid": external_pid, "PROLIFIC_PID": recruitment.get("PROLIFIC_PID")}  # as they came
+        # the recruitment id as it came (PROLIFIC_PID first), and the identity it stands for
+        given = next((v for v in (recruitment.get("PROLIFIC_PID"), external_pid) if normalise_pid(v)), None)
+        identity = normalise_pid(given)
+        if identity is not None and len(identity) > 200:  # NFKC may lengthen a string
+            raise InvalidInput("pid must be at most 200 characters once normalised")
         try:
             study = self._store.get_study(study_id)
         except UnknownStudy:
@@ -138,14 +168,20 @@ class StudyRunner:
             raise StudyClosed(f"the study {study.name!r} is closed")
         protocol = self.protocol(study_id)
         with self._lock(f"study:{study_id}"):  # balanced assignment counts, then enrols, in one go
-            if external_pid and not pilot:  # a preview never takes over a participant's run
-                known = self._store.participant_by_pid(study_id, external_pid)
+            # the same browser first: a pid it brings now, new or another's, makes no new person (a preview's
+            # session resumes only a preview, and a participant's never becomes one)
+            held = self.participant_for_token(token)
+            if held is not None and held.study_id == study_id and held.pilot == pilot:
+                return self._reenter(held, protocol, "browser", brought)
+            if identity and not pilot:  # a preview never takes over a participant's run
+                known = self._store.participant_by_pid(study_id, identity)
                 if known is not None:
-                    return self._reenter(known, protocol)
+                    return self._reenter(known, protocol, "recruitment id", brought)
             group = self._assign_group(study_id, protocol)
             participant_id = self._store.create_participant(
                 study_id,
-                external_pid=external_pid or None,
+                # as it came (the experimenter's list, a redirect's {pid}); compared normalised
+                external_pid=given,
                 group=group,
                 consented_at=datetime.now(UTC),
                 pilot=pilot,
@@ -174,16 +210,38 @@ class StudyRunner:
         )
         return self._store.get_participant(participant_id), token
 
-    def _reenter(self, known: Participant, protocol: Protocol) -> tuple[Participant, str]:
-        """The recruitment id has entered before (module docstring: Participation)."""
+    def _reenter(
+        self,
+        known: Participant,
+        protocol: Protocol,
+        by: Literal["browser", "recruitment id"],
+        brought: Mapping[str, str | None],
+    ) -> tuple[Participant, str]:
+        """An entry of someone enrolled (module docstring: Participation), stored as a `reentry` event:
+        found `by` the browser's session or the recruitment id, what it `brought`, and the outcome."""
+        refusal = None
         if known.finished_at is not None:
-            raise Refused("This participant ID has already completed the study. Thank you for taking part.")
-        if known.excluded or protocol.on_repeat_pid == "refuse":
-            raise Refused(
+            refusal = "You have already completed the study. Thank you for taking part."
+            if by == "recruitment id":
+                refusal = "This participant ID has already completed the study. Thank you for taking part."
+        elif known.excluded or (by == "recruitment id" and protocol.on_repeat_pid == "refuse"):
+            # the same browser is never told to continue elsewhere: it is where the person is
+            refusal = (
                 "This participant ID has already started the study, in another browser or on another "
                 "device. Please continue there; if you cannot, contact the experimenter."
             )
-        token = secrets.token_urlsafe(32)  # the old browser's token stops working
+            if by == "browser":
+                refusal = (
+                    "You cannot take part in this study again. If this is wrong, contact the experimenter."
+                )
+        step = Progress.from_json(known.progress).step if known.progress is not None else None
+        # what it brought, compared with their id: never the ids themselves, which the export must not hold
+        compared = {name: _compared(value, known.external_pid) for name, value in brought.items()}
+        event = {"by": by, **compared, "outcome": "refused" if refusal else "resumed"}
+        self._store.add_participant_event(known.id, "reentry", event, step=step)
+        if refusal is not None:
+            raise Refused(refusal)
+        token = secrets.token_urlsafe(32)  # another browser's token stops working
         self._store.update_participant(known.id, token_hash=token_hash(token))
         return self._store.get_participant(known.id), token
 

@@ -21,6 +21,10 @@ another study's (app.web.deps, `ParticipantDep`).
 | `WS /ws/study/{id}` | keys and test decisions in, the HUD out |
 | `WS /ws/study/{id}/viser` | the first-person view (the viser relay, bound to this participant) |
 
+An entry by someone already enrolled — this browser holds their cookie (whatever pid it brings), or their
+recruitment id (`PROLIFIC_PID`, else `pid`; normalised) is the study's — resumes them or is refused, never
+enrols a second time, and is stored as their `reentry` event (app.study.runner: Participation).
+
 Refusals a participant sees (app.web.errors): 409 for a recruitment id that has taken part (`Refused`, a
 sentence the page shows) or a step that is not the current one, 425 (`Retry-After`) for an
 active-training item passed before its time, naming the wait, 503 while no hunt worker can take a hunt.
@@ -187,8 +191,11 @@ async def enter(
 ) -> dict[str, Any]:
     if body.pilot and not is_admin(request):
         raise HTTPException(403, "pilot mode is the experimenter's: log in at /admin first")
+    held = request.cookies.get(cookie_name(study_id))  # this browser's session: it resumes, whatever pid
     participant, token = await run_in_threadpool(
-        lambda: runner.enter(study_id, body.pid, body.consent, pilot=body.pilot, recruitment=body.recruitment)
+        lambda: runner.enter(
+            study_id, body.pid, body.consent, pilot=body.pilot, recruitment=body.recruitment, token=held
+        )
     )
     response.set_cookie(
         cookie_name(study_id),
@@ -198,7 +205,7 @@ async def enter(
         secure=request.url.scheme == "https",
         max_age=60 * 60 * 24 * 30,
     )
-    # a recruitment id entering again resumes: what a reload interrupts, its other browser interrupted
+    # someone enrolled entering again resumes: what a reload interrupts, their other browser interrupted
     await run_in_threadpool(lambda: runner.resume(participant, stop_active=hunts.stop))
     return await run_in_threadpool(runner.view, participant)
 

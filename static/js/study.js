@@ -200,4 +200,7 @@ async function main() {
     }
   });
 }
+// Back/Forward may restore this page from the browser's memory as it was: consent on screen for someone who
+// has agreed since, or a trial frozen half-way. Ask the server where the person is, as a reload does.
+window.addEventListener("pageshow", (ev) => { if (ev.persisted) location.reload(); });
 main();
