@@ -105,7 +105,13 @@ PARTICIPANT_COLUMNS = (
 )
 CUT_HUNT_END_REASONS = ("stopped",)
 # per participant, from their events: attention checks right / asked, the last device check's verdict
-PARTICIPANT_SUMMARY_COLUMNS = ("attention_correct", "attention_checks", "device_verdict", "fullscreen_exits")
+PARTICIPANT_SUMMARY_COLUMNS = (
+    "attention_correct",
+    "attention_checks",
+    "device_verdict",
+    "fullscreen_exits",
+    "reentries",  # consent agreed again by someone enrolled (a re-roll tried, or a second device)
+)
 EVENT_COLUMNS = ("id", "participant_id", "kind", "step", "created_at", "data")
 HIDDEN_DRAWS = {
     "secret": "each participant has a 128-bit secret (Python secrets.token_bytes(16)), kept in the store "
@@ -468,6 +474,8 @@ def _event_summary(events: Sequence[Any]) -> dict[str, dict[str, Any]]:
             mine["device_verdict"] = e.data.get("verdict")
         elif e.kind == "fullscreen" and e.data.get("state") == "exit":
             mine["fullscreen_exits"] = mine.get("fullscreen_exits", 0) + 1
+        elif e.kind == "reentry":
+            mine["reentries"] = mine.get("reentries", 0) + 1
     return out
 
 

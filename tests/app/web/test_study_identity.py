@@ -4,6 +4,10 @@ there. Each attack ends with one record, and the attempts stored as `reentry` ev
 
 from __future__ import annotations
 
+import csv
+import io
+import zipfile
+
 import pytest
 from fastapi.testclient import TestClient
 
@@ -32,7 +36,9 @@ def reentries(client, participant_id):
     return client.app.state.store.participant_events(participant_id=participant_id, kind="reentry")
 
 
-def test_the_same_prolific_pid_with_another_pid_upper_cased_or_padded_is_one_participant(any_db_client):
+def test_the_same_prolific_pid_with_another_pid_upper_cased_or_padded_is_one_participant(
+    any_db_client, admin_headers
+):
     client = any_db_client  # SQLite, and PostgreSQL when TREASUREHUNT_TEST_POSTGRES_URL is set
     enter(client, pid=PROLIFIC_PID, recruitment={"PROLIFIC_PID": PROLIFIC_PID})
     (first,) = people(client)
@@ -62,6 +68,13 @@ def test_the_same_prolific_pid_with_another_pid_upper_cased_or_padded_is_one_par
     ]
     for e in events:
         assert PROLIFIC_PID not in str(e.data).casefold() and "someone-else" not in str(e.data)
+    # the export counts them per participant and holds none of the ids (its guard would refuse it)
+    r = client.get("/api/studies/demo/export.zip", headers=admin_headers)
+    assert r.status_code == 200, r.text
+    zipped = zipfile.ZipFile(io.BytesIO(r.content))
+    name = next(n for n in zipped.namelist() if n.endswith("participants.csv"))
+    (row,) = csv.DictReader(io.StringIO(zipped.read(name).decode()))
+    assert row["reentries"] == str(len(attempts))
 
 
 def test_a_different_pid_from_the_same_browser_resumes_the_participant_it_holds(client):
