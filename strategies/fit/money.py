@@ -55,6 +55,9 @@ What little data cannot tell (`MoneyFit.flags`, `strategies.fit.flags.Flag`; lis
   a ratio whose denominator is ≤ 0 is *undefined*, null with its interval.
 - *unstable*: without a bootstrap, a ratio whose denominator is within 1.96 model-based standard errors
   (the log-likelihood's curvature) of 0 — its value can be any size (β_J = 0.07 ± 0.2 gives I_IC ≈ 380).
+
+One file, just over 600 lines, for one estimator: the candidate decisions, the likelihood, its bootstrap
+and the flags all read the same feature counts, and splitting them would share private names.
 """
 
 from __future__ import annotations

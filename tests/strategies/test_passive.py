@@ -1,4 +1,7 @@
-"""The passive heuristics: Appendix A's propositions, exhaustive checks, sklearn conventions, errors."""
+"""The passive heuristics: Appendix A's propositions, exhaustive checks, sklearn conventions, errors.
+
+One file, over 600 lines: it mirrors strategies/passive.py, one estimator family checked against one
+set of exhaustive tables."""
 
 from __future__ import annotations
 

@@ -30,6 +30,9 @@ Both fits estimate the lapse ε (unless --lapse holds it) and flag what the data
 value at the bound of its range, a parameter along which the log-likelihood is flat, a K at the edge of
 the search or beyond every run (no timeout seen), a fit no better per step than the symbols' own
 frequencies or with ε > 0.1. Each flag is a warning on stderr and an entry of the report's `flags`.
+
+One file, just over 600 lines: `fit fog` and `fit recover fog` share its arguments, the report's document
+and its flags, and the recovery is the fit run on agents of known truth.
 """
 
 from __future__ import annotations
