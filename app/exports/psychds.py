@@ -5,7 +5,8 @@ descriptions, the keyword labels in file names, the data files written row by ro
 One data file per participant and task, `study-X_subject-Y_task-Z_condition-W_data.csv` (`data_file_name`):
 `task-passive` (condition: the group) holds the passive trials (`PASSIVE_COLUMNS`), `task-active`
 (condition: the episode's condition) the step rows with the outcome of the test made in each
-(`ACTIVE_COLUMNS`). `dataset_description.json` lists every column of every data file in
+(`ACTIVE_COLUMNS`), `task-hunts` (condition: the episode's condition) one row per hunt with its metrics
+(`HUNT_COLUMNS`). `dataset_description.json` lists every column of every data file in
 `variableMeasured`, as PropertyValue objects (`VARIABLES`: a description, and a unit where there is one).
 
 Keyword values are letters and digits only (`KeywordLabels`): every other character is dropped, a value
@@ -24,7 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from app.exports.tables import STEP_COLUMNS, cell
+from app.exports.tables import METRIC_COLUMNS, STEP_COLUMNS, cell
 from app.store.models import utcnow
 from app.store.records import PassiveTrialRecord, SessionSummary, Study
 
@@ -70,6 +71,21 @@ ACTIVE_COLUMNS = (
     "condition",
     *STEP_COLUMNS[2:],
     *OUTCOME_COLUMNS,
+)
+# one row per hunt: what it was and its metrics (`correct` is `N_correct`: in task-passive it is a trial's)
+HUNT_COLUMNS = (
+    "subject_id",
+    "group",
+    *STEP_COLUMNS[:2],  # session_id, episode
+    "scenario_id",
+    "condition",
+    "seed",
+    "study_step",
+    "study_trial",
+    "attempt",
+    "end_reason",
+    "steps",
+    *(("N_correct" if c == "correct" else c) for c in METRIC_COLUMNS),
 )
 # Psych-DS asks for every column in variableMeasured; a description (and a unit) makes each one readable.
 VARIABLES: dict[str, tuple[str, str | None]] = {
@@ -125,7 +141,7 @@ VARIABLES: dict[str, tuple[str, str | None]] = {
     "test_feature": ("the feature asked for (empty: the next one in order)", None),
     "test_label": ("the class label given by a classify test", None),
     "mode": ("the active sub-policy (for a participant: the input mode)", None),
-    "J": ("features observed so far", None),
+    "J": ("features observed so far (in task-hunts: in the whole hunt)", None),
     "B": ("information gathered so far", "bit"),
     "visible": ("target ids in view after the step, space-separated", None),
     "active": ("target ids in the interaction region after the step, space-separated", None),
@@ -137,6 +153,37 @@ VARIABLES: dict[str, tuple[str, str | None]] = {
     "outcome_label": ("the class label a classify test gave", None),
     "outcome_correct": ("whether the classification was correct", None),
     "outcome_info_bits": ("information the revealed feature gave about the class", "bit"),
+    # task-hunts: one row per hunt (sim.metrics; the README's metrics table)
+    "seed": (
+        "the hunt's seed (its 128-bit draw key as a decimal integer): the manifest's hidden_draws",
+        None,
+    ),
+    "study_step": (
+        "the protocol step (0-based) the hunt belongs to; empty for hunts logged without it",
+        None,
+    ),
+    "study_trial": ("the hunt's trial within its protocol step (0-based)", None),
+    "attempt": ("0 for a trial's first hunt; 1, 2, ... for its repeats after a cut hunt", None),
+    "end_reason": (
+        "why the hunt ended: all_classified, time_up, stopped (cut before its end), crashed (a server crash)",
+        None,
+    ),
+    "steps": ("steps in the hunt's log", None),
+    "n_targets": ("targets in the world", None),
+    "D_m": ("path length from the start pose (true poses)", "m"),
+    "N_v": ("targets classified", None),
+    "N_correct": ("classifications that match the hidden class", None),
+    "features_correct": ("features read as their true value (differs from J under recognition noise)", None),
+    "B_bits": ("information gathered in the hunt: the sum over revealed features of I(Y_i; X_i, S)", "bit"),
+    "eta_P": ("path efficiency 1/D; empty when D is 0", "1/m"),
+    "eta_B": ("information per metre B/D; empty when D is 0", "bit/m"),
+    "eta_J": ("information per feature read B/J; empty when J is 0", "bit"),
+    "eta_v": ("targets classified per metre N_v/D; empty when D is 0", "1/m"),
+    "short_path": ("true when D is below 2 m: the hunt's eta figures say little", None),
+    "time_s": ("time the hunt ran", "s"),
+    "collisions": ("onsets of contact with a wall or obstacle", None),
+    "contact_s": ("time in contact with a wall or obstacle", "s"),
+    "refused": ("tests the simulator refused (out of reach, already read, over budget, ...)", None),
 }
 _NOT_KEYWORD = re.compile(r"[^A-Za-z0-9]+")
 _PLAIN = (float, int, str)
@@ -212,7 +259,8 @@ def write_description(root: Path, study: Study, data: DataFiles) -> dict[str, di
             "from the Treasure Hunt Lab store: the passive two-stimulus task (task-passive, one row "
             "per trial; condition: the participant's deadline group) and the active first-person "
             "treasure hunt (task-active, one row per step with the outcome of the test made in it; "
-            "condition: the episode's condition). Subjects are named by opaque ids."
+            "task-hunts, one row per hunt with its metrics; condition: the episode's condition). "
+            "Subjects are named by opaque ids."
         ),
         "identifier": study.id,
         "keywords": ["treasure hunt", "active perception", "satisficing", "decision making"],
@@ -262,7 +310,7 @@ def passive_cells(
     ]
 
 
-def outcome_cells(line: str) -> list[Any]:
-    # most steps test nothing: their compact row says so, and needs no second parse here
-    outcome = None if '"outcome":null' in line else json.loads(line).get("outcome")
-    return [(outcome or {}).get(name.removeprefix("outcome_")) for name in OUTCOME_COLUMNS]
+def outcome_cells(row: dict[str, Any]) -> list[Any]:
+    """A step row's `OUTCOME_COLUMNS` (all empty for the most steps, which test nothing)."""
+    outcome = row.get("outcome") or {}
+    return [outcome.get(name.removeprefix("outcome_")) for name in OUTCOME_COLUMNS]

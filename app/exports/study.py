@@ -20,7 +20,8 @@ the manifest counts those left out.
   data file, as PropertyValue objects) and `data/study-X_subject-Y_task-Z_condition-W_data.csv`, one file
   per participant and task: `task-passive` (condition: the group) holds the passive trials
   (`PASSIVE_COLUMNS`), `task-active` (condition: the episode's condition) the step rows with the outcome
-  of the test made in each (`ACTIVE_COLUMNS`) (app.exports.psychds).
+  of the test made in each (`ACTIVE_COLUMNS`), `task-hunts` (condition: the episode's condition) one row
+  per hunt with its metrics (`HUNT_COLUMNS`) (app.exports.psychds).
 - `episodes/<subject>_<session>_<index>_<condition>.jsonl`: each episode's event log, its stored lines
   byte for byte (what `Store.export_jsonl` writes for it), which `sim.log.read_log` reads like any robot's.
 - `passive/<subject>_<session>.jsonl`: each session's passive trials as a passive log
@@ -71,6 +72,7 @@ import sim
 from app.exports.jsonl import episode_lines, write_lines, write_passive
 from app.exports.psychds import (
     ACTIVE_COLUMNS,
+    HUNT_COLUMNS,
     PASSIVE_COLUMNS,
     DataFiles,
     KeywordLabels,
@@ -80,11 +82,12 @@ from app.exports.psychds import (
     write_description,
 )
 from app.exports.study_logs import session_group, study_people, study_sessions
-from app.exports.tables import cell, export_csv, step_cells
+from app.exports.tables import cell, export_csv, metric_cells, row_cells, study_trial_cells
 from app.store import Store
 from app.store.models import utcnow
 from app.store.records import NoPassiveLog, Participant, SessionSummary, Study, UnknownStudy
 from app.study.protocol import DEFAULT_MAX_INTERRUPTIONS
+from sim.metrics import MetricsAccumulator
 from sim.passive_log import PassiveLog
 
 MANIFEST_FORMAT = "treasurehunt.study-export/1"
@@ -383,10 +386,30 @@ class _Export:
             name = self._data_name(subject, "active", label)
             scenario = (header.get("scenario") or {}).get("id")
             prefix = [session.participant_id, session.id, index, scenario, condition]
+            metrics = MetricsAccumulator(header)
             for line in episode.steps:
-                cells = step_cells(session.id, index, line)[2:]  # after session_id and episode
-                data.write(name, ACTIVE_COLUMNS, [*prefix, *cells, *outcome_cells(line)])
+                row = json.loads(line)
+                metrics.add(row)
+                cells = row_cells(session.id, index, row)[2:]  # after session_id and episode
+                data.write(name, ACTIVE_COLUMNS, [*prefix, *cells, *outcome_cells(row)])
             steps = len(episode.steps)
+            data.write(
+                self._data_name(subject, "hunts", label),
+                HUNT_COLUMNS,
+                [
+                    session.participant_id,
+                    self.group[session.id],
+                    session.id,
+                    index,
+                    scenario,
+                    condition,
+                    header.get("seed"),
+                    *study_trial_cells(header),
+                    episode.end_reason,
+                    steps,
+                    *metric_cells(metrics.metrics(episode.end_reason)),
+                ],
+            )
             self.files[rel] = {"lines": len(episode.lines), "steps": steps}
             self.counts["episodes"] += 1
             self.counts["steps"] += steps

@@ -4,10 +4,16 @@ table, its header row always written.
 | file | one row per | columns |
 |---|---|---|
 | sessions.csv | session | `SESSION_COLUMNS` (`meta` as JSON) |
-| episodes.csv | episode | `EPISODE_COLUMNS` (`episode` is the index within the session) |
+| episodes.csv | episode | `EPISODE_COLUMNS` (`episode`: the index in its session), `METRIC_COLUMNS` |
 | steps.csv | step row | `STEP_COLUMNS`, flattened from the row's JSON |
 | decisions.csv | observe/classify decision | `DECISION_COLUMNS` |
 | passive_trials.csv | passive trial | `TRIAL_COLUMNS` |
+
+episodes.csv names each hunt's participant and group (empty for a robot's session) and, for a study's hunt,
+its protocol step, trial and `attempt` (0 for the first; a repeat after a cut hunt is 1, ...; empty for
+hunts logged before the header said so); `METRIC_COLUMNS` are `sim.metrics.Metrics` computed from the
+episode's log as stored, and `short_path` marks a path shorter than `sim.metrics.ETA_MIN_D_M`, whose η's
+say little. passive_trials.csv names the participant and group of each trial's session.
 
 Lists (`visible`, `active`, the cues) are space-separated; booleans are `true`/`false`; None is empty;
 times are ISO 8601 in UTC. Rows come in session order (oldest first), then episode index, then k.
@@ -23,19 +29,45 @@ from pathlib import Path
 from typing import Any
 
 from app.store import Store
+from app.store.table_rows import TableRows
+from sim.metrics import ETA_MIN_D_M, Metrics, MetricsAccumulator
 from sim.passive_log import TRIAL_FIELDS
 
 SESSION_COLUMNS = ("id", "kind", "label", "created_at", "finished_at", "study_id", "participant_id", "meta")
 EPISODE_COLUMNS = (
     "session_id",
     "episode",
+    "participant_id",
+    "group",
     "scenario_id",
     "condition",
     "seed",
     "agent_name",
+    "study_step",
+    "study_trial",
+    "attempt",
     "steps",
     "end_reason",
     "created_at",
+)
+# the episode's metrics (sim.metrics.Metrics, without the steps and end reason listed above)
+METRIC_COLUMNS = (
+    "n_targets",
+    "D_m",
+    "N_v",
+    "correct",
+    "features_correct",
+    "B_bits",
+    "J",
+    "eta_P",
+    "eta_B",
+    "eta_J",
+    "eta_v",
+    "short_path",
+    "time_s",
+    "collisions",
+    "contact_s",
+    "refused",
 )
 STEP_COLUMNS = (
     "session_id",
@@ -79,7 +111,16 @@ DECISION_COLUMNS = (
     "info_bits",
 )
 # the passive log's fields, and the server's clock
-TRIAL_COLUMNS = ("id", "session_id", *TRIAL_FIELDS[1:], "issued_at", "received_at", "created_at")
+TRIAL_COLUMNS = (
+    "id",
+    "session_id",
+    "participant_id",
+    "group",
+    *TRIAL_FIELDS[1:],
+    "issued_at",
+    "received_at",
+    "created_at",
+)
 
 
 def cell(value: Any) -> Any:
@@ -101,7 +142,11 @@ def _pose(value: Any) -> list[Any]:
 
 def step_cells(session_id: str, episode: int, text: str) -> list[Any]:
     """A step row's `STEP_COLUMNS`, from its stored text."""
-    row = json.loads(text)
+    return row_cells(session_id, episode, json.loads(text))
+
+
+def row_cells(session_id: str, episode: int, row: dict[str, Any]) -> list[Any]:
+    """A step row's `STEP_COLUMNS`, from the row."""
     action = row.get("action") or {}
     test = row.get("test") or {}
     return [
@@ -129,6 +174,52 @@ def step_cells(session_id: str, episode: int, text: str) -> list[Any]:
     ]
 
 
+def metric_cells(metrics: Metrics) -> list[Any]:
+    """An episode's `METRIC_COLUMNS`."""
+    values = metrics.as_dict()
+    values["short_path"] = metrics.D_m < ETA_MIN_D_M
+    return [values[c] for c in METRIC_COLUMNS]
+
+
+def study_trial_cells(header: dict[str, Any]) -> list[Any]:
+    """A hunt's protocol step, trial and attempt (its header's `study_trial`; None each when absent)."""
+    trial = header.get("study_trial")
+    if not isinstance(trial, dict):
+        return [None, None, None]
+    return [trial.get("step"), trial.get("trial"), trial.get("attempt")]
+
+
+def _episode_rows(rows: TableRows, people: dict[str, tuple[str | None, str | None]]) -> list[list[Any]]:
+    """episodes.csv's rows: each episode's columns and the metrics of its log, fed one stored step at a time
+    (one pass over the steps for all episodes; only the accumulators are kept)."""
+    head: dict[tuple[str, int], list[Any]] = {}
+    acc: dict[tuple[str, int], tuple[MetricsAccumulator, str | None]] = {}
+    for e in rows.episodes():
+        header = json.loads(e.header_row)
+        participant_id, group = people.get(e.session_id, (None, None))
+        key = (e.session_id, e.index)
+        head[key] = [
+            e.session_id,
+            e.index,
+            participant_id,
+            group,
+            e.scenario_id,
+            e.condition,
+            e.seed,
+            e.agent_name,
+            *study_trial_cells(header),
+            e.steps,
+            e.end_reason,
+            e.created_at,
+        ]
+        acc[key] = (MetricsAccumulator(header), e.end_reason)
+    for session_id, index, text in rows.steps():
+        entry = acc.get((session_id, index))
+        if entry is not None:  # an episode begun after the episodes were read has no row yet
+            entry[0].add(json.loads(text))
+    return [[*head[key], *metric_cells(a.metrics(reason))] for key, (a, reason) in acc.items()]
+
+
 def _write(path: Path, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> Path:
     with open(path, "w", encoding="utf-8", newline="") as f:
         writer = csv.writer(f)
@@ -149,6 +240,7 @@ def export_csv(store: Store, out_dir: str | Path, session_ids: Sequence[str] | N
         return [getattr(obj, name) for name in names]
 
     with store.tables(session_ids) as rows:
+        people = rows.session_people()
         return [
             _write(
                 directory / "sessions.csv",
@@ -160,8 +252,8 @@ def export_csv(store: Store, out_dir: str | Path, session_ids: Sequence[str] | N
             ),
             _write(
                 directory / "episodes.csv",
-                EPISODE_COLUMNS,
-                ([e.session_id, e.index, *attrs(e, EPISODE_COLUMNS[2:])] for e in rows.episodes()),
+                EPISODE_COLUMNS + METRIC_COLUMNS,
+                _episode_rows(rows, people),
             ),
             _write(
                 directory / "steps.csv",
@@ -179,6 +271,14 @@ def export_csv(store: Store, out_dir: str | Path, session_ids: Sequence[str] | N
             _write(
                 directory / "passive_trials.csv",
                 TRIAL_COLUMNS,
-                (attrs(t, TRIAL_COLUMNS) for t in rows.passive_trials()),
+                (
+                    [
+                        t.id,
+                        t.session_id,
+                        *people.get(t.session_id, (None, None)),
+                        *attrs(t, TRIAL_COLUMNS[4:]),
+                    ]
+                    for t in rows.passive_trials()
+                ),
             ),
         ]

@@ -131,7 +131,11 @@ class Hunt:
         self.obs = self.episode.reset()
         self.keyboard.reset(task=self.episode.task, seed=spec.seed)
         self.sink = store.episode_sink(spec.session_id, spec.episode_index)
-        self.sink.write(header_row(self.episode, self.keyboard.name, {}))
+        header = header_row(self.episode, self.keyboard.name, {})
+        # which trial of the protocol this hunt is, and its attempt (a repeat after a cut is attempt 1, ...):
+        # the export's episodes.csv names them, so repeats can be told from first hunts
+        header["study_trial"] = {"step": spec.step, "trial": spec.trial, "attempt": spec.attempt}
+        self.sink.write(header)
         rng = np.random.default_rng(secrets.randbits(128))  # the display frame and labels: not from the seed
         self.labels = OpaqueLabels(rng)
         self.builder = ViewBuilder(scenario, self.episode.task, DisplayFrame.random(rng), self.labels)

@@ -14,9 +14,10 @@ from typing import Any
 from sqlalchemy import Select, select
 from sqlalchemy.orm import Session
 
-from app.store.models import DecisionRow, EpisodeRow, PassiveTrialRow, SessionRow, StepRow
+from app.store.models import DecisionRow, EpisodeRow, ParticipantRow, PassiveTrialRow, SessionRow, StepRow
 
 YIELD_PER = 2000
+_IN_CHUNK = 500  # ids in one IN (...) list
 _SESSION_ORDER = (SessionRow.created_at, SessionRow.id)
 _EPISODE_ORDER = (*_SESSION_ORDER, EpisodeRow.index)
 
@@ -34,6 +35,23 @@ class TableRows:
     def sessions(self) -> Iterator[SessionRow]:
         stmt = self._in_sessions(select(SessionRow).order_by(*_SESSION_ORDER), SessionRow.id)
         return iter(self._s.scalars(stmt))
+
+    def session_people(self) -> dict[str, tuple[str | None, str | None]]:
+        """Session id -> (its participant's id, the group it ran under: the session's own, from its meta,
+        else its participant's), for the tables that name them beside the session."""
+        stmt = self._in_sessions(
+            select(SessionRow.id, SessionRow.participant_id, SessionRow.meta, ParticipantRow.group).outerjoin(
+                ParticipantRow, SessionRow.participant_id == ParticipantRow.id
+            ),
+            SessionRow.id,
+        )
+        out: dict[str, tuple[str | None, str | None]] = {}
+        for session_id, participant_id, meta, participant_group in self._s.execute(stmt):
+            group = (
+                (meta or {}).get("group", participant_group) if isinstance(meta, dict) else participant_group
+            )
+            out[session_id] = (participant_id, None if group is None else str(group))
+        return out
 
     def episodes(self) -> Iterator[EpisodeRow]:
         stmt = self._in_sessions(
@@ -54,6 +72,17 @@ class TableRows:
             EpisodeRow.session_id,
         )
         return iter(self._s.execute(stmt.execution_options(yield_per=YIELD_PER)))
+
+    def step_texts(self, episode_ids: Sequence[int]) -> Iterator[tuple[int, str]]:
+        """(episode row id, the step row's stored text) of these episodes, by episode then k."""
+        ids = sorted(set(episode_ids))
+        for at in range(0, len(ids), _IN_CHUNK):
+            stmt = (
+                select(StepRow.episode_id, StepRow.row)
+                .where(StepRow.episode_id.in_(ids[at : at + _IN_CHUNK]))
+                .order_by(StepRow.episode_id, StepRow.k)
+            )
+            yield from self._s.execute(stmt.execution_options(yield_per=YIELD_PER))
 
     def decisions(self) -> Iterator[tuple[str, int, DecisionRow]]:
         """(session id, episode index, the decision)."""

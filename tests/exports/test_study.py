@@ -13,13 +13,14 @@ from pathlib import Path
 import pytest
 
 from app.exports import study as study_export
-from app.exports.psychds import ACTIVE_COLUMNS, PASSIVE_COLUMNS, KeywordLabels
+from app.exports.psychds import ACTIVE_COLUMNS, HUNT_COLUMNS, PASSIVE_COLUMNS, KeywordLabels
 from app.exports.study import PARTICIPANT_COLUMNS, PARTICIPANT_SUMMARY_COLUMNS, export_study
+from app.exports.tables import EPISODE_COLUMNS, METRIC_COLUMNS, TRIAL_COLUMNS
 from app.store import PassiveTrialRecord, Store, UnknownStudy
 from app.store.rows import read_jsonl
 from sim.episode import Episode
-from sim.log import MemoryLog, read_log
-from sim.metrics import metrics_from_log
+from sim.log import MemoryLog, parse_rows, read_log
+from sim.metrics import ETA_MIN_D_M, metrics_from_log
 from sim.passive_log import read_passive_log
 from sim.runner import run_episode
 from sim.scenario import load_scenario
@@ -193,6 +194,59 @@ def test_the_csv_tables_hold_the_study_sessions_and_participants_without_their_e
     assert len(read_csv(directory / "steps.csv")[1]) == 180
 
 
+def test_each_hunt_s_row_names_its_participant_and_group_and_holds_the_metrics_of_its_log(
+    store, study, tmp_path, keyboard_logs
+):
+    """What a first analysis needs without joining tables: episodes.csv has each hunt's participant, group,
+    protocol trial and attempt and its metrics (those of `metrics_from_log`), the task-hunts files the same
+    per participant; passive_trials.csv has each trial's participant and group."""
+    repeat = [dict(keyboard_logs["fog"][0], study_trial={"step": 4, "trial": 1, "attempt": 1})]
+    repeat += keyboard_logs["fog"][1:]
+    sink = store.episode_sink(study["a"][1], 2)
+    for row in repeat:
+        sink.write(row)
+    sink.close()
+    export_study(store, study["id"], tmp_path / "x")
+    header, rows = read_csv(tmp_path / "x" / "csv" / "episodes.csv")
+    assert tuple(header) == EPISODE_COLUMNS + METRIC_COLUMNS
+    episodes = {
+        (r["participant_id"], r["episode"]): r for r in (dict(zip(header, r, strict=True)) for r in rows)
+    }
+    a, b = study["a"][0], study["b"][0]
+    expected = {(a, "0"): "none", (a, "1"): "fog", (a, "2"): "fog", (b, "0"): "money"}
+    assert {key: r["condition"] for key, r in episodes.items()} == expected
+    assert {key: r["group"] for key, r in episodes.items()} == {
+        key: "750ms" if key[0] == a else "no-pressure" for key in expected
+    }
+    for (_, index), row in episodes.items():
+        logged = repeat if index == "2" else keyboard_logs[row["condition"]]
+        metrics = metrics_from_log(parse_rows(logged)).as_dict()
+        for name in METRIC_COLUMNS:
+            if name == "short_path":
+                assert row[name] == ("true" if metrics["D_m"] < ETA_MIN_D_M else "false")
+            else:
+                value = metrics[name]
+                assert row[name] == ("" if value is None else str(value)), name
+    assert [episodes[(a, "2")][c] for c in ("study_step", "study_trial", "attempt")] == ["4", "1", "1"]
+    assert [episodes[(a, "0")][c] for c in ("study_step", "study_trial", "attempt")] == ["", "", ""]
+    assert float(episodes[(a, "0")]["D_m"]) > 0 and int(episodes[(a, "0")]["steps"]) == 60
+
+    header, rows = read_csv(tmp_path / "x" / "csv" / "passive_trials.csv")
+    assert tuple(header) == TRIAL_COLUMNS
+    trials = [dict(zip(header, r, strict=True)) for r in rows]
+    assert {(t["participant_id"], t["group"]) for t in trials} == {(a, "750ms"), (b, "no-pressure")}
+
+    s = study["id"]
+    name = f"study-{s}_subject-{a}_task-hunts_condition-fog_data.csv"
+    header, rows = read_csv(tmp_path / "x" / "psychds" / "data" / name)
+    hunts = [dict(zip(header, r, strict=True)) for r in rows]
+    assert [h["episode"] for h in hunts] == ["1", "2"] and hunts[1]["attempt"] == "1"
+    assert (
+        hunts[0]["N_correct"] == episodes[(a, "1")]["correct"]
+        and hunts[0]["D_m"] == episodes[(a, "1")]["D_m"]
+    )
+
+
 def test_each_participant_s_interruptions_are_counted_and_too_many_warned_about(
     store, keyboard_logs, tmp_path
 ):
@@ -253,6 +307,9 @@ def test_the_psychds_dataset_follows_the_specification(store, study, tmp_path, k
             f"study-{s}_subject-{a}_task-active_condition-fog_data.csv",
             f"study-{s}_subject-{b}_task-passive_condition-nopressure_data.csv",
             f"study-{s}_subject-{b}_task-active_condition-money_data.csv",
+            f"study-{s}_subject-{a}_task-hunts_condition-none_data.csv",
+            f"study-{s}_subject-{a}_task-hunts_condition-fog_data.csv",
+            f"study-{s}_subject-{b}_task-hunts_condition-money_data.csv",
         ]
     )
     columns: set[str] = set()
@@ -262,7 +319,11 @@ def test_the_psychds_dataset_follows_the_specification(store, study, tmp_path, k
         assert keys == ["study", "subject", "task", "condition"]
         header, rows = read_csv(f)
         assert len(header) == len(set(header)) and all(len(row) == len(header) for row in rows)
-        assert tuple(header) == (PASSIVE_COLUMNS if "task-passive" in f.name else ACTIVE_COLUMNS)
+        task = f.name.split("task-")[1].split("_")[0]
+        assert (
+            tuple(header)
+            == {"passive": PASSIVE_COLUMNS, "active": ACTIVE_COLUMNS, "hunts": HUNT_COLUMNS}[task]
+        )
         columns.update(header)
         if "task-active" in f.name:
             condition = f.name.split("condition-")[1].removesuffix("_data.csv")

@@ -8,12 +8,14 @@ import csv
 from app.exports.tables import (
     DECISION_COLUMNS,
     EPISODE_COLUMNS,
+    METRIC_COLUMNS,
     SESSION_COLUMNS,
     STEP_COLUMNS,
     TRIAL_COLUMNS,
     export_csv,
 )
 from app.store import PassiveTrialRecord
+from sim.metrics import metrics_from_log
 
 FILES = ("sessions.csv", "episodes.csv", "steps.csv", "decisions.csv", "passive_trials.csv")
 
@@ -42,7 +44,7 @@ def test_every_table_is_written_with_its_header_and_its_rows(store, two_episode_
     assert n_decisions > 0
     expected = {
         "sessions.csv": (SESSION_COLUMNS, 2),
-        "episodes.csv": (EPISODE_COLUMNS, 2),
+        "episodes.csv": (EPISODE_COLUMNS + METRIC_COLUMNS, 2),
         "steps.csv": (STEP_COLUMNS, n_steps),
         "decisions.csv": (DECISION_COLUMNS, n_decisions),
         "passive_trials.csv": (TRIAL_COLUMNS, 3),
@@ -62,6 +64,18 @@ def test_every_table_is_written_with_its_header_and_its_rows(store, two_episode_
     assert all(name for name in seen["visible"].split(" "))
     _, trials = read(tmp_path / "csv" / "passive_trials.csv")
     assert (trials[0]["left_cues"], trials[0]["deadline_ms"], trials[0]["feedback"]) == ("1 0", "", "true")
+    assert (trials[0]["participant_id"], trials[0]["group"]) == ("", "")  # a session of nobody's
+    _, episodes = read(tmp_path / "csv" / "episodes.csv")
+    for row, log in zip(
+        episodes, logs, strict=True
+    ):  # the metrics of each episode's log, as sim computes them
+        m = metrics_from_log(log)
+        assert (int(row["N_v"]), int(row["J"]), float(row["D_m"]), row["participant_id"]) == (
+            m.N_v,
+            m.J,
+            m.D_m,
+            "",
+        )
 
 
 def test_the_export_can_be_limited_to_sessions_and_an_empty_store_gives_headers_only(

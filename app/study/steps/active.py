@@ -151,6 +151,7 @@ class ActiveTrialSpec:
     seed: int  # 128 bits: the hunt's draw key as an integer
     display_name: str
     start_region: StartRegion | None = None  # the region the start pose is drawn from; None: the scenario's
+    attempt: int = 0  # how often this trial was cut and started again (its log header's `study_trial`)
 
 
 def human_label(value: str) -> str:
@@ -217,6 +218,7 @@ def spec(ctx: StepContext, step: ActiveStep) -> ActiveTrialSpec:
         seed=seed(progress.secret, "hunt", i, j, progress.attempt),
         display_name=step.display_name,
         start_region=step.hunts_start_region,
+        attempt=progress.attempt,
     )
 
 

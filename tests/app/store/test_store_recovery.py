@@ -87,7 +87,7 @@ def test_a_hunt_cut_by_a_crash_ends_crashed_and_is_repeated(db_url):
         runner.resume(p)
         assert runner.view(p)["notice"] == RESTART_NOTICES["hunt_repeated"]
         spec = runner.active_trial(store.get_participant(participant))
-        assert spec.episode_index == 1
+        assert (spec.episode_index, spec.trial, spec.attempt) == (1, 0, 1)  # the repeat: its header says so
         assert runner.view(p)["notice"] is None  # said once: the new hunt runs
         store.episode_sink(session, 1).close()  # the new episode can be stored
         # the other worker's hunt is untouched

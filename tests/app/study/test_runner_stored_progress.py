@@ -3,7 +3,8 @@ typed progress record: a scripted walk of four participants (tests/app/study/run
 call, the progress rows, responses, passive trials and events recorded from the runner as it was
 (`data/walk_before_the_split.txt`), on SQLite and on PostgreSQL. The differences allowed: a progress key
 whose value is null may now be left out (`issued_at_ms`), which every runner reads the same, and the newer
-optional key `shown_at_ms` (a passive trial's first showing), which runners before it ignore. Re-recorded
+optional key `shown_at_ms` (a passive trial's first showing), which runners before it ignore, and the hunt
+spec's newer `attempt` (its log header's `study_trial`, which the export reads). Re-recorded
 since, on purpose: the repeat of the interrupted passive trial (the `next` answer of line 21 and its row
 in line 324) now shows the first attempt's pair, with what is left of its deadline; the demo's
 instructions (lines 5, 122, 222, 320) now say that the practice is timed too; and the hunt a crash cut now
@@ -41,6 +42,10 @@ def store(request, tmp_path):
 
 def _without_nulls(line: str) -> str:
     what, _, value = line.partition(" ")
+    # the newer `attempt` (the hunt's header names it; tests/app/store/test_store_recovery.py checks it)
+    if what == "spec":
+        spec = {k: v for k, v in json.loads(value).items() if k != "attempt"}
+        return f"{what} {json.dumps(spec, sort_keys=True)}"
     if what != "progress":
         return line
     document = {

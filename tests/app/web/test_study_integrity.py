@@ -181,6 +181,8 @@ def test_a_hunts_world_and_start_come_from_a_128_bit_seed_that_replays_it_and_is
     seed = log.header["seed"]
     assert episode.seed == seed and seed.bit_length() > 64  # kept whole by the store (SQLite: as 0x…)
     assert seed == int(draw_key(p.progress["secret"], f"hunt/{DEMO_ACTIVE}/0/0"), 16)
+    # the header says which trial and attempt it is (the export's study_step, study_trial, attempt)
+    assert log.header["study_trial"] == {"step": DEMO_ACTIVE, "trial": 0, "attempt": 0}
     # the world, its truth and the start pose redrawn from the stored seed and the protocol's start region
     step = load_protocol("demo").steps[DEMO_ACTIVE]
     region = start_region(step)
