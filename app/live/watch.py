@@ -421,6 +421,7 @@ class WatchRun:
             "scenario": self.spec.scenario_label,
             "condition": self.spec.condition,
             "seed": self.seed,
+            "seed_text": str(self.seed),  # a 128-bit seed whole: a browser's JSON numbers are doubles
             "t_s": round(t_s, 3),
             "horizon_s": self.lanes[0].episode.resolved.horizon_s if self.lanes else None,
             "lanes": [lane.status() | {"colour": lane_colour_hex(i)} for i, lane in enumerate(self.lanes)],

@@ -24,7 +24,7 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, File, Form, HTTPException, Query, UploadFile
 from fastapi.concurrency import run_in_threadpool
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, computed_field
 
 from app.exports.tables import export_csv
 from app.store import DuplicateImport, SessionDetail, SessionSummary, Store
@@ -90,6 +90,12 @@ class EpisodeOut(_Record):
     steps: int
     end_reason: str | None  # None while it runs, or when its log had no end row
     metrics: MetricsOut
+
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def seed_text(self) -> str:
+        """The seed as decimal text: a browser's JSON numbers keep only 53 bits of a 128-bit seed."""
+        return str(self.seed)
 
 
 class SessionDetailOut(_Record):

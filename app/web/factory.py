@@ -29,7 +29,7 @@ from app.live.manager import AnonymousLimits, RunManager
 from app.store import Store, database_url_for
 from app.study.runner import StudyRunner
 from app.study.steps.active import CRASH_END_REASON, ActiveTrialSpec
-from app.web import data, errors, pages, runs, studies, study
+from app.web import data, errors, pages, results, runs, studies, study
 from app.web.auth import ensure_admin_token
 from app.web.bodies import BodyLimit
 from app.web.caching import NoStore
@@ -133,6 +133,7 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
         lifespan=lifespan,
     )
     app.state.settings = settings
+    app.state.results_cache = results.StudyResultsCache()  # summaries of ended hunts, for /admin's results
     app.add_middleware(SameOriginWrites, allowed_origins=settings.allowed_origins)
     # every body bounded before a byte of it is read (app.web.bodies)
     app.add_middleware(BodyLimit, settings=settings)
@@ -143,6 +144,7 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
     app.include_router(runs.router)
     app.include_router(data.router)
     app.include_router(study.router)
+    app.include_router(results.router)
     app.include_router(studies.router)
     app.mount("/static", StaticFiles(directory=settings.static_dir), name="static")
     for kind, handler in errors.HANDLERS.items():

@@ -35,7 +35,8 @@ class RunIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     scenario: str | None = Field(None, max_length=200, description="shipped name or alias, or upload:<id>")
     condition: str | None = Field(None, max_length=100, description="none, fog, fog+money, time=120, …")
-    seed: int = Field(0, ge=0, le=2**31 - 1)
+    # up to 128 bits (a participant's hunt); a browser sends it as decimal text, which keeps every digit
+    seed: int = Field(0, ge=0, lt=2**128)
     strategies: list[LaneIn] = Field(default_factory=list, max_length=16)
     preset: str | None = Field(
         None,

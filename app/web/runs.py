@@ -186,6 +186,7 @@ class RunOut(_Out):
     scenario: str
     condition: str
     seed: int
+    seed_text: str  # the seed as decimal text: a browser's JSON numbers keep only 53 bits
     t_s: float
     horizon_s: float | None
     lanes: list[LaneOut]

@@ -45,7 +45,7 @@ async function detail(id) {
     const d = await get("/api/sessions/" + id);
     const eps = (d.episodes || []).map((e) => {
       const m = e.metrics || {};
-      return `<tr><td>${e.index}</td><td>${e.agent_name}</td><td>${e.scenario_id}</td><td>${e.condition}</td><td>${e.seed}</td>
+      return `<tr><td>${e.index}</td><td>${e.agent_name}</td><td>${e.scenario_id}</td><td>${e.condition}</td><td><code class="seed" title="the seed, whole (click to select)">${e.seed_text}</code></td>
         <td>${e.steps}</td><td>${e.end_reason || "–"}</td><td>${fmt(m.D_m, 1)}</td><td>${m.N_v ?? "–"}/${m.n_targets ?? "–"}</td>
         <td>${m.correct ?? "–"}</td><td>${m.J ?? "–"}</td><td>${fmt(m.B_bits, 2)}</td><td>${fmt(m.eta_v, 3)}</td><td>${fmt(m.collisions, 0)}</td><td>${fmt(m.contact_s, 1)}</td>
         <td><a href="#" data-episode="${e.index}">replay beside robots</a></td></tr>`;
@@ -54,14 +54,9 @@ async function detail(id) {
       <p><a class="button" href="/api/sessions/${id}/log.jsonl">Event log (JSON Lines)</a>
          <a class="button" href="/api/sessions/${id}/csv.zip">CSV per table (zip)</a>
          <a class="button" id="replay-link" href="#">Replay in the observer view</a></p>
-      <table><thead><tr><th>#</th><th>agent</th><th>world</th><th>condition</th><th>seed</th><th>steps</th><th>end</th>
-      <th>D [m]</th><th>N<sub>v</sub>/N</th><th>correct</th><th>J</th><th>B [bit]</th><th>η<sub>v</sub></th><th title="onsets of contact with a wall">collisions</th><th title="time in contact with a wall">contact [s]</th><th></th></tr></thead><tbody>${eps}</tbody></table>`;
-    const replay = async (body) => {
-      const r = await fetch("/api/runs", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
-      const data = await r.json();
-      if (!r.ok) { $("error").textContent = typeof data.detail === "string" ? data.detail : JSON.stringify(data.detail); return; }
-      location.href = "/watch?run=" + data.run_id;
-    };
+      <div class="scroll-x"><table><thead><tr><th>#</th><th>agent</th><th>world</th><th>condition</th><th>seed</th><th>steps</th><th>end</th>
+      <th>D [m]</th><th>N<sub>v</sub>/N</th><th>correct</th><th>J</th><th>B [bit]</th><th>η<sub>v</sub></th><th title="onsets of contact with a wall">collisions</th><th title="time in contact with a wall">contact [s]</th><th></th></tr></thead><tbody>${eps}</tbody></table></div>`;
+    const replay = (body) => replayRun(body, $("error"));
     $("replay-link").onclick = (e) => { e.preventDefault(); replay({ replay_session: id }); };
     // one episode (a participant's session holds several), beside the robots a researcher compares first
     for (const a of $("detail").querySelectorAll("a[data-episode]")) a.onclick = (e) => {
@@ -72,6 +67,14 @@ async function detail(id) {
   } catch (e) { $("error").textContent = e.message; }
 }
 
+// A /watch run of a stored session (an episode of it, beside robots), opened when it has started.
+async function replayRun(body, errorBox) {
+  const r = await fetch("/api/runs", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(body) });
+  const data = await r.json();
+  if (!r.ok) { errorBox.textContent = typeof data.detail === "string" ? data.detail : JSON.stringify(data.detail); return; }
+  location.href = "/watch?run=" + data.run_id;
+}
+
 // -- studies ---------------------------------------------------------------------------------------
 async function studies() {
   try {
@@ -79,12 +82,14 @@ async function studies() {
     const tbody = $("studies").querySelector("tbody");
     tbody.innerHTML = rows.map((s) => `<tr><td style="text-align:left"><a href="#" data-study="${escapeHtml(s.id)}">${escapeHtml(s.name)}</a>
       <div class="muted"><code>${escapeHtml(s.id)}</code></div></td><td>${escapeHtml(s.protocol)}</td><td>${s.open ? "open" : "closed"}</td>
-      <td>${s.participants}</td><td>${s.finished}</td><td><a href="${s.url}">${s.url}</a></td>
-      <td><button type="button" data-toggle="${escapeHtml(s.id)}" data-open="${s.open}">${s.open ? "Close" : "Open"}</button>
+      <td>${s.participants}</td><td>${s.finished}</td><td class="wrap"><a href="${s.url}">${s.url}</a></td>
+      <td class="actions"><button type="button" class="primary" data-results="${escapeHtml(s.id)}">Results</button>
+      <button type="button" data-toggle="${escapeHtml(s.id)}" data-open="${s.open}">${s.open ? "Close" : "Open"}</button>
       <a class="button" href="/api/studies/${encodeURIComponent(s.id)}/export.zip">Export</a>
       <a class="button" href="/api/studies/${encodeURIComponent(s.id)}/export.zip?include_pilot=true" title="the export with the pilot (preview) participants">Export with pilot</a>
       <a class="button" href="${s.url}?pilot=1" target="_blank" title="take the study yourself; your data is marked pilot and left out of exports">Preview (pilot)</a></td></tr>`).join("")
       || `<tr><td colspan="7" class="muted">no studies</td></tr>`;
+    for (const b of tbody.querySelectorAll("button[data-results]")) b.onclick = () => showResults(b.dataset.results);
     for (const a of tbody.querySelectorAll("a[data-study]")) a.onclick = (e) => { e.preventDefault(); participants(a.dataset.study); };
     for (const b of tbody.querySelectorAll("button[data-toggle]")) b.onclick = async () => {
       const action = b.dataset.open === "true" ? "close" : "open";
@@ -98,14 +103,14 @@ async function participants(id) {
   try {
     const rows = await get(`/api/studies/${encodeURIComponent(id)}/participants`);
     const body = rows.map((p) => `<tr><td><code>${p.id.slice(0, 8)}</code>${p.pilot ? " <b>pilot</b>" : ""}</td><td>${escapeHtml(p.pid || "–")}</td><td>${escapeHtml(p.group || "–")}</td>
-      <td>${p.entered_at.replace("T", " ").slice(0, 19)}</td><td>${p.step + (p.finished_at ? 0 : 1)} / ${p.n_steps}</td>
+      <td>${p.entered_at.replace("T", "<br>").slice(0, 22)}</td><td>${p.step + (p.finished_at ? 0 : 1)} / ${p.n_steps}</td>
       <td style="text-align:left">${escapeHtml(p.step_name)}${p.trial !== null && !p.finished_at ? ` · trial ${p.trial + 1}` : ""}</td>
-      <td>${p.finished_at ? p.finished_at.replace("T", " ").slice(0, 19) : "–"}</td>
+      <td>${p.finished_at ? p.finished_at.replace("T", "<br>").slice(0, 22) : "–"}</td>
       <td>${p.session_id ? `<a href="#" data-session="${p.session_id}">session</a>` : ""}</td>
       <td style="text-align:left;white-space:normal">${status(p)}</td></tr>`).join("");
     $("study-detail").innerHTML = `<h2>Participants of <code>${escapeHtml(id)}</code></h2>
-      <table><thead><tr><th>participant</th><th>recruitment id</th><th>group</th><th>entered</th><th>step</th><th>at</th><th>finished</th><th></th><th>analysis</th></tr></thead>
-      <tbody>${body || `<tr><td colspan="9" class="muted">nobody has entered yet</td></tr>`}</tbody></table>`;
+      <div class="scroll-x"><table><thead><tr><th>participant</th><th>recruitment id</th><th>group</th><th>entered</th><th>step</th><th>at</th><th>finished</th><th></th><th>analysis</th></tr></thead>
+      <tbody>${body || `<tr><td colspan="9" class="muted">nobody has entered yet</td></tr>`}</tbody></table></div>`;
     for (const a of $("study-detail").querySelectorAll("a[data-session]")) a.onclick = (e) => { e.preventDefault(); detail(a.dataset.session); };
     for (const b of $("study-detail").querySelectorAll("button[data-act]")) b.onclick = () => excludeOrDelete(id, b.dataset.participant, b.dataset.act);
   } catch (e) { $("study-error").textContent = e.message; }

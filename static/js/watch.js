@@ -70,7 +70,8 @@ async function upload(path, file, extra) {
 }
 
 async function gatherRun() {
-  const body = { seed: Number($("seed").value || 0), condition: $("condition").value.trim() || null, strategies: [] };
+  // the seed as typed (decimal text): a JS number would round a seed beyond 2^53
+  const body = { seed: $("seed").value.trim() || "0", condition: $("condition").value.trim() || null, strategies: [] };
   const preset = $("preset").value;
   if (preset) body.preset = preset;
   const file = $("scenario-file").files[0];
@@ -162,7 +163,9 @@ function enable(on) {
 
 function onStatus(s) {
   $("state").textContent = s.state + (s.state === "running" ? " · " + s.speed : "");
-  $("run-label").textContent = `${s.scenario} · ${s.condition} · seed ${s.seed} · t = ${fmt(s.t_s, 1)} / ${fmt(s.horizon_s, 0)} s`;
+  $("run-label").textContent = `${s.scenario} · ${s.condition} · t = ${fmt(s.t_s, 1)} / ${fmt(s.horizon_s, 0)} s`;
+  // whole and selectable in one click; rewritten only when it changes, so a selection survives the updates
+  if ($("run-seed").textContent !== s.seed_text) $("run-seed").textContent = s.seed_text;
   $("pause").textContent = s.state === "paused" ? "Resume" : "Pause";
   $("pause").dataset.paused = s.state === "paused" ? "1" : "";
   for (const b of document.querySelectorAll("[data-speed]")) b.classList.toggle("on", b.dataset.speed === s.speed);

@@ -117,7 +117,7 @@ def test_a_watch_run_is_stored_exported_and_replayed(any_db_client, admin_header
         {"replay_session": sid, "speed": "max", "strategies": [{"name": "wall-follow"}]},
         admin_headers,
     )
-    assert replay["seed"] == 4 and replay["condition"] == live["condition"]
+    assert replay["seed"] == 4 and replay["seed_text"] == "4" and replay["condition"] == live["condition"]
     assert [lane["label"] for lane in replay["lanes"]][:2] == [
         "adaptive-switch (replay)",
         "forward-explore (replay)",

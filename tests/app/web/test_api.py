@@ -72,6 +72,8 @@ def test_pages_are_served(client):
         ({"strategies": []}, 422, "strategy"),
         ({"seed": -1}, 422, "seed"),
         ({"seed": "one"}, 422, "seed"),
+        ({"seed": 2**128}, 422, "seed"),
+        ({"seed": "1.5"}, 422, "seed"),
         ({"colour": "red"}, 422, "colour"),
         ({"scenario": "/etc/passwd"}, 422, "upload"),
         ({"strategies": [{"name": "wall-follow"}] * 12}, 422, "at most"),
@@ -85,6 +87,20 @@ def test_bad_run_requests_name_what_was_wrong(client, body, status, needle):
     assert r.status_code == status, r.text
     assert needle in r.text
     assert "Traceback" not in r.text and "/work" not in r.text and "site-packages" not in r.text
+
+
+def test_a_128_bit_seed_runs_whole_and_is_reported_as_decimal_text(client):
+    """A participant's hunt has a 128-bit seed: /watch reruns it from the digits the page shows, which a
+    browser sends as text (its JSON numbers keep 53 bits), and every status names it whole as text too."""
+    seed = 2**127 + 987654321987654321
+    run = start(client, seed=str(seed), condition="fog+time=1", speed="max")
+    assert (run["seed"], run["seed_text"]) == (seed, str(seed))
+    finished = wait_for(client, run["run_id"], lambda s: s["state"] == "finished")
+    assert finished["seed_text"] == str(seed)
+    with client.websocket_connect(f"/ws/runs/{run['run_id']}") as ws:
+        while (msg := ws.receive_json())["type"] != "status":
+            pass
+        assert msg["seed_text"] == str(seed)
 
 
 def test_unknown_names_list_what_exists(client):

@@ -13,6 +13,9 @@ DOWNLOADS = {
     "/api/sessions/{session_id}/log.jsonl": "application/x-ndjson",
     "/api/sessions/{session_id}/csv.zip": "application/zip",
     "/api/studies/{study_id}/export.zip": "application/zip",
+    "/api/studies/{study_id}/results/{plot}.png": "image/png",
+    "/api/studies/{study_id}/results/{plot}.svg": "image/svg+xml",
+    "/api/studies/{study_id}/results/{plot}.csv": "text/csv",
 }
 
 

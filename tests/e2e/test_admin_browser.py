@@ -1,0 +1,149 @@
+"""/admin in Chromium at the two sizes a researcher uses (800×600 and 1366×768): no sideways overflow with a
+study's participants and a session's hunts open, and a 128-bit seed shown whole, as the store keeps it, and
+selected whole in one click (copied by the user); /watch reruns it from those digits."""
+
+from __future__ import annotations
+
+import pytest
+
+from app.store import Store
+from sim.episode import Episode
+from sim.log import MemoryLog
+from sim.runner import run_episode
+from sim.scenario import load_scenario
+from strategies.registry import make_strategy
+from tests.app.results.helpers import build_study
+from tests.e2e.constants import ADMIN_TOKEN
+
+SEED = 2**127 + 123456789012345678901234567  # a participant hunt's seed: beyond a double's 53 bits
+
+
+def _fill(store: Store) -> str:
+    """Twelve participants of the demo study, one of them with a short real hunt under SEED."""
+    sessions = []
+    for i in range(12):
+        participant = store.create_participant("demo", external_pid=f"PROLIFIC-WIDE-{i:04d}", group="750ms")
+        meta = {"group": "750ms"}
+        sessions.append(
+            store.create_session(
+                "participant", f"visit {i}", meta=meta, study_id="demo", participant_id=participant
+            )
+        )
+    memory = MemoryLog()
+    episode = Episode(load_scenario("lab-1"), "fog", SEED)
+    run_episode(episode, make_strategy("adaptive-switch"), log=memory, max_steps=40)
+    sink = store.episode_sink(sessions[0], 0)
+    for row in memory.rows:
+        sink.write(row)
+    sink.close()
+    return sessions[0]
+
+
+def _no_sideways_overflow(page) -> None:
+    width = page.evaluate("document.documentElement.scrollWidth")
+    inner = page.evaluate("window.innerWidth")
+    assert width <= inner, f"the page is {width} px wide in a {inner} px window"
+
+
+@pytest.mark.parametrize(("width", "height"), [(800, 600), (1366, 768)])
+def test_admin_fits_the_window_and_shows_a_128_bit_seed_whole(browser, app_server, shots, width, height):
+    session = _fill(app_server.app.state.store)
+    context = browser.new_context(viewport={"width": width, "height": height})
+    page = context.new_page()
+    try:
+        page.goto(app_server.url + "/admin")
+        page.fill("#token", ADMIN_TOKEN)
+        page.click("button[type=submit]")
+        page.wait_for_selector("#studies a[data-study='demo']")
+        _no_sideways_overflow(page)
+        page.click("#studies a[data-study='demo']")
+        page.wait_for_selector("#study-detail tbody tr:nth-child(12)")
+        _no_sideways_overflow(page)
+        page.select_option("#kind", "participant")
+        page.click("#filters button[type=submit]")
+        page.wait_for_selector(f"#sessions a[data-id='{session}']")
+        page.click(f"#sessions a[data-id='{session}']")
+        seed = page.wait_for_selector("#detail code.seed")
+        assert seed.inner_text() == str(SEED)  # every digit, not 1.7014118346046923e+38
+        _no_sideways_overflow(page)
+        seed.click()  # one click selects the whole seed (user-select: all), ready to copy
+        assert page.evaluate("String(window.getSelection())") == str(SEED)
+        page.screenshot(path=str(shots / f"admin-{width}x{height}.png"), full_page=True)
+    finally:
+        context.close()
+
+
+def test_watch_reruns_a_128_bit_seed_from_its_digits(browser, app_server, shots):
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    try:
+        page.goto(app_server.url + "/watch")
+        page.wait_for_selector("#s-adaptive-switch")
+        page.select_option("#scenario", "lab-1")
+        page.fill("#condition", "fog+time=2")
+        page.fill("#seed", str(SEED))
+        page.click("#start")
+        page.click("[data-speed='max']")
+        page.wait_for_function(
+            "document.querySelector('#state').innerText.startsWith('finished')", timeout=120_000
+        )
+        assert page.inner_text("#run-seed") == str(SEED)
+        page.screenshot(path=str(shots / "watch-128-bit-seed.png"))
+    finally:
+        page.close()
+
+
+@pytest.mark.parametrize(("width", "height"), [(800, 600), (1366, 768)])
+def test_a_study_s_results_show_its_plots_and_a_panel_click_replays_that_hunt(
+    browser, app_server, shots, width, height
+):
+    built = build_study(app_server.app.state.store, n=6)
+    context = browser.new_context(viewport={"width": width, "height": height})
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    try:
+        page.goto(app_server.url + "/admin")
+        page.fill("#token", ADMIN_TOKEN)
+        page.click("button[type=submit]")
+        page.click(f"#studies button[data-results='{built.study}']")
+        page.wait_for_selector("#results figure.plot img")
+        page.wait_for_function(
+            "[...document.querySelectorAll('#results figure.plot img')]"
+            ".every((i) => i.complete && i.naturalWidth > 0)",
+            timeout=60_000,
+        )
+        names = page.eval_on_selector_all("#results img[data-plot]", "els => els.map(e => e.dataset.plot)")
+        assert names == [
+            "accuracy",
+            "rt",
+            "hunts",
+            "trajectories-none",
+            "trajectories-money",
+            "trajectories-fog",
+        ]
+        stats = page.inner_text("#results .stats")
+        assert "6\nincluded" in stats and "1\nexcluded" in stats and "1\ninterrupted" in stats
+        _no_sideways_overflow(page)
+        page.screenshot(path=str(shots / f"results-{width}x{height}.png"), full_page=True)
+        # each plot's downloads are there
+        links = page.eval_on_selector_all("#results figure.plot a[download]", "els => els.map(e => e.href)")
+        assert len(links) == 3 * len(names) and any(h.endswith("/trajectories-fog.svg") for h in links)
+        # the first panel of the fog trajectories is the first participant's: a click replays their hunt
+        fog = page.locator("#results img[data-plot='trajectories-fog']")
+        fog.scroll_into_view_if_needed()
+        box = fog.bounding_box()
+        assert box is not None
+        areas = page.evaluate(
+            f"fetch('/api/studies/{built.study}/results/trajectories-fog.areas').then(r => r.json())"
+        )
+        first = areas["areas"][0]
+        scale = box["width"] / areas["width_px"]
+        page.mouse.click(
+            box["x"] + (first["x0"] + first["x1"]) / 2 * scale,
+            box["y"] + (first["y0"] + first["y1"]) / 2 * scale,
+        )
+        page.wait_for_url("**/watch?run=*", timeout=30_000)
+        assert first["participant_id"] == built.participants[0]
+        assert not errors, errors
+    finally:
+        context.close()
