@@ -90,7 +90,8 @@ REGISTRY: Mapping[str, StrategySpec] = MappingProxyType(
                 "lagged",
                 "strategies.lagged:LaggedStrategy",
                 "strategies.lagged:LaggedParams",
-                "a registered strategy acting on the observation of delay_steps steps ago (lag recovery)",
+                "a registered strategy on the observation of delay_steps steps ago (lag recovery); "
+                "by default delay 0 on forward-explore: forward-explore itself",
             ),
             StrategySpec(
                 "prm",

@@ -67,7 +67,11 @@ PAPER_LAB = {
         "forward-explore": ("11.67 ± 1.37", "4.80 ± 1.64", "0.021 ± 0.002"),
     },
 }
-PAPER_LAB_SAVING = {1: 30.33, 2: 59.93, 3: 56.02}  # % shorter travel of AdaptiveSwitch
+PAPER_LAB_SAVING = {
+    1: 30.33,
+    2: 59.93,
+    3: 56.02,
+}  # (FE − AS)/AS [%]: the paper's D figures give exactly these
 
 
 def load(directory: str) -> tuple[dict, dict]:
@@ -187,8 +191,18 @@ def lab(groups: dict, bench: dict) -> list[str]:
             )
         a = groups[(f"lab-{i}", "adaptive-switch")]["metrics"]["D_m"]["mean"]
         f = groups[(f"lab-{i}", "forward-explore")]["metrics"]["D_m"]["mean"]
-        savings.append(f"layout {i}: {100 * (f - a) / f:+.1f} % (paper {PAPER_LAB_SAVING[i]:+.1f} %)")
-    out += ["", "AdaptiveSwitch's travel, shorter than ForwardExplore's by: " + "; ".join(savings) + "."]
+        # the paper's formula: ForwardExplore's extra travel relative to AdaptiveSwitch's, (FE - AS) / AS;
+        # beside it the share of ForwardExplore's path AdaptiveSwitch saves, (FE - AS) / FE
+        savings.append(
+            f"layout {i}: {100 * (f - a) / a:+.1f} % (paper {PAPER_LAB_SAVING[i]:+.1f} %; "
+            f"as a share of ForwardExplore's path, (FE − AS)/FE: {100 * (f - a) / f:+.1f} %)"
+        )
+    out += [
+        "",
+        "ForwardExplore's travel beyond AdaptiveSwitch's, (FE − AS)/AS as the paper computes it: "
+        + "; ".join(savings)
+        + ".",
+    ]
     return out
 
 
