@@ -83,11 +83,14 @@ class ExclusionOut(BaseModel):
 
 def _study_row(store: Store, runner: StudyRunner, study: Study) -> dict[str, Any]:
     participants = [p for p in store.list_participants(study.id) if not p.deleted]
-    protocol = runner.protocol(study.id)
+    try:
+        protocol_id = runner.protocol(study.id).id
+    except ProtocolError as exc:  # one unreadable study must not hide the others: listed, and why
+        protocol_id = f"unreadable: {exc}"
     return {
         "id": study.id,
         "name": study.name,
-        "protocol": protocol.id,
+        "protocol": protocol_id,
         "open": study.is_open,
         "created_at": study.created_at.isoformat(),
         "participants": len(participants),
@@ -199,6 +202,8 @@ async def participants(
             people = store.list_participants(study_id)
         except UnknownStudy:
             raise HTTPException(404, f"no study {study_id!r}") from None
+        except ProtocolError as exc:
+            raise HTTPException(409, f"the study's stored protocol cannot be read: {exc}") from None
         out = []
         for p in people:
             i = Progress.from_json(p.progress).step if p.progress else 0
