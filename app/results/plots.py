@@ -46,6 +46,7 @@ HUNT_PANELS = (
     ("contact_s", "contact [s]"),
 )
 PANEL_IN = 1.7  # a trajectory panel's size [inch]
+TITLE_IN = 0.4  # the trajectory figure's title band [inch]
 PANEL_COLUMNS = 8
 LABELLED_PANELS = 64  # trajectory panels named in the image up to this many participants
 DPI = 100
@@ -176,6 +177,34 @@ class TrajectoryFigure:
     areas: tuple[tuple[str, str, int, int, int, int, int], ...]
 
 
+def _panels(results: StudyResults, condition: str) -> tuple[dict[str, list[int]], int, int]:
+    """The trajectory grid of `condition`: each participant's hunts (indices into `results.hunts`), in
+    order, and the grid's columns and rows."""
+    mine: dict[str, list[int]] = {}
+    for i, h in enumerate(results.hunts):
+        if h["condition"] == condition:
+            mine.setdefault(h["participant_id"], []).append(i)
+    cols = min(PANEL_COLUMNS, max(1, len(mine)))
+    return mine, cols, max(1, math.ceil(len(mine) / cols))
+
+
+def trajectory_areas(results: StudyResults, condition: str) -> tuple[int, int, tuple[Any, ...]]:
+    """(width, height, areas) of `trajectories`' image without drawing it: each panel's box is its grid
+    cell, PANEL_IN × DPI pixels a side, under the title band (what a click on the page is matched against)."""
+    mine, cols, rows = _panels(results, condition)
+    cell_px, top_px = PANEL_IN * DPI, TITLE_IN * DPI
+    areas = []
+    for k, indices in enumerate(mine.values()):
+        row, col = divmod(k, cols)
+        first = results.hunts[indices[0]]
+        areas.append(
+            (first["participant_id"], str(first["session_id"]), int(first["episode"]),
+             round(col * cell_px), round(top_px + row * cell_px),
+             round((col + 1) * cell_px), round(top_px + (row + 1) * cell_px))
+        )  # fmt: skip
+    return round(cols * cell_px), round(rows * cell_px + top_px), tuple(areas)
+
+
 def trajectories(
     results: StudyResults,
     condition: str,
@@ -186,19 +215,14 @@ def trajectories(
     a world without a map is drawn bare), one panel per participant. The panels are drawn in one axes,
     each shifted to its place in the grid: one collection for every map and one for every path, so 200
     participants cost about what one does."""
-    mine: dict[str, list[int]] = {}
-    for i, h in enumerate(results.hunts):
-        if h["condition"] == condition:
-            mine.setdefault(h["participant_id"], []).append(i)
+    mine, cols, rows = _panels(results, condition)
     n = len(mine)
-    cols = min(PANEL_COLUMNS, max(1, n))
-    rows = max(1, math.ceil(n / cols))
-    title_in = 0.4
+    title_in = TITLE_IN
     fig = Figure(figsize=(cols * PANEL_IN, rows * PANEL_IN + title_in))
     width, height = fig.get_figwidth() * DPI, fig.get_figheight() * DPI
     if not n:
         _empty(fig, f"no hunts in {condition}")
-        return TrajectoryFigure(_bytes(fig, fmt), round(width), round(height), ())
+        return TrajectoryFigure(_bytes(fig, fmt), round(width), round(height), ())  # no panels
     sizes = [(s.workspace.width_m, s.workspace.height_m) for s in maps.values()]
     for i in (j for js in mine.values() for j in js):  # a bare world: its paths' extent
         path = results.hunt_paths[i]
@@ -213,7 +237,6 @@ def trajectories(
         f"{condition}: each participant's paths (start ○, end ●); click a panel to replay", fontsize=9
     )
     polygons, outlines, lines, line_colours, starts, ends, end_colours = [], [], [], [], [], [], []
-    areas = []
     for k, (participant, indices) in enumerate(mine.items()):
         row, col = divmod(k, cols)
         first = results.hunts[indices[0]]
@@ -239,15 +262,6 @@ def trajectories(
         if n <= LABELLED_PANELS:  # beyond, a label costs more than the rest (the page names a panel on hover)
             label = f"{participant[:8]} · {first['group']}"
             ax.text((col + 0.5) * cell_m, -(row + 0.02) * cell_m, label, ha="center", va="top", fontsize=6)
-        to_px = ax.transData.transform
-        (x0, y1), (x1, y0) = (
-            to_px((col * cell_m, -(row + 1) * cell_m)),
-            to_px(((col + 1) * cell_m, -row * cell_m)),
-        )
-        areas.append(
-            (participant, str(first["session_id"]), int(first["episode"]),
-             round(x0), round(height - y0), round(x1), round(height - y1))
-        )  # fmt: skip
     ax.add_collection(PolyCollection(polygons, facecolors="#9a9a9a", edgecolors="none", zorder=1))
     ax.add_collection(
         PolyCollection(outlines, facecolors="none", edgecolors="black", linewidths=0.6, zorder=1)
@@ -263,7 +277,9 @@ def trajectories(
             zorder=3,
         )
         ax.scatter(*zip(*ends, strict=True), s=8, c=end_colours, linewidths=0, zorder=3)
-    return TrajectoryFigure(_bytes(fig, fmt), round(width), round(height), tuple(areas))
+    return TrajectoryFigure(
+        _bytes(fig, fmt), round(width), round(height), trajectory_areas(results, condition)[2]
+    )
 
 
 def csv_bytes(columns: Sequence[str], rows: Sequence[Mapping[str, Any]] | Sequence[Sequence[Any]]) -> bytes:

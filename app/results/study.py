@@ -29,7 +29,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from app.exports.study_logs import study_people, study_sessions
+from app.exports.study_logs import session_group, study_people, study_sessions
 from app.exports.tables import study_trial_cells
 from app.store import Store
 from app.store.table_rows import TableRows
@@ -167,7 +167,7 @@ def study_results(store: Store, study_id: str, cache: ResultsCache | None = None
             if t.interrupted:
                 interrupted.add(pid)
                 continue
-            group = str(session.meta.get("group", included[pid].group))
+            group = str(session_group(session, included[pid]))
             key = (group, t.phase, _deadline(t.deadline_ms))
             counts = cells.setdefault(key, [0, 0, 0, 0])
             counts[0] += 1
@@ -282,7 +282,7 @@ def _hunts(
                 cache.put(e.id, summary)
         session = by_session[e.session_id]
         pid = session.participant_id
-        group = session.meta.get("group", included[pid].group)
+        group = session_group(session, included[pid])
         hunts.append({"participant_id": pid, "group": group, **summary.cells})
         paths.append(summary.path_xy)
     return hunts, paths

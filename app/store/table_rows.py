@@ -47,9 +47,7 @@ class TableRows:
         )
         out: dict[str, tuple[str | None, str | None]] = {}
         for session_id, participant_id, meta, participant_group in self._s.execute(stmt):
-            group = (
-                (meta or {}).get("group", participant_group) if isinstance(meta, dict) else participant_group
-            )
+            group = meta.get("group", participant_group) if isinstance(meta, dict) else participant_group
             out[session_id] = (participant_id, None if group is None else str(group))
         return out
 

@@ -205,12 +205,12 @@ async def plot_areas(
         _known(found, plot)
         if not plot.startswith("trajectories-"):
             raise HTTPException(404, f"{plot!r} has no areas: only the trajectory plots do")
-        figure = plots.trajectories(found, plot.removeprefix("trajectories-"), _maps(found))
+        width, height, areas = plots.trajectory_areas(found, plot.removeprefix("trajectories-"))
         keys = ("participant_id", "session_id", "episode", "x0", "y0", "x1", "y1")
         return {
-            "width_px": figure.width_px,
-            "height_px": figure.height_px,
-            "areas": [dict(zip(keys, a, strict=True)) for a in figure.areas],
+            "width_px": width,
+            "height_px": height,
+            "areas": [dict(zip(keys, a, strict=True)) for a in areas],
         }
 
     return await run_in_threadpool(build)
