@@ -5,7 +5,7 @@
 // Each lane's colour comes with its status (app.live.scene.LANE_COLOURS): the table, the plot and the 3D
 // view use the same one.
 const $ = (id) => document.getElementById(id);
-const view = { run: null, socket: null, series: [], lanes: [], catalog: null, closedByUs: false, stopped: false };
+const view = { run: null, socket: null, series: [], lanes: [], catalog: null, closedByUs: false, stopped: false, mayStop: false };
 
 function wsUrl(path) {
   return (location.protocol === "https:" ? "wss://" : "ws://") + location.host + path;
@@ -104,6 +104,7 @@ async function start(extra) {
 function attach(runId) {
   view.run = runId;
   view.series = [];
+  view.mayStop = false;
   history.replaceState(null, "", "/watch?run=" + runId);
   $("viewer").src = "/viser/?websocket=" + encodeURIComponent(wsUrl("/ws/viser/" + runId));
   $("viewer-hint").hidden = true;
@@ -126,6 +127,7 @@ function connectStatus(runId, retries) {
     const msg = JSON.parse(ev.data);
     if (msg.type === "status") onStatus(msg);
     else if (msg.type === "control") {
+      if (msg.granted) view.mayStop = true;
       enable(msg.granted);
       $("controls").title = msg.granted ? "" : "watching only: whoever started this run (or the experimenter) controls it";
     }
@@ -134,7 +136,7 @@ function connectStatus(runId, retries) {
   };
   ws.onclose = (ev) => {
     if (view.closedByUs || view.socket !== ws || view.stopped) return;  // a stopped run stays "stopped"
-    if (ev.code === 4404) { $("state").textContent = "no such run"; enable(false); return; }
+    if (ev.code === 4404) { $("state").textContent = "no such run"; view.mayStop = false; enable(false); return; }
     if (retries < 5) {
       $("state").textContent = "reconnecting…";
       setTimeout(() => { if (view.socket === ws && view.run === runId) connectStatus(runId, retries + 1); },
@@ -157,8 +159,11 @@ function send(cmd) {
   if (view.socket && view.socket.readyState === WebSocket.OPEN) view.socket.send(JSON.stringify(cmd));
 }
 
+// Stop goes over HTTP with the run's token, not over the status socket: once control was granted it stays
+// available while the socket reconnects (a busy machine drops sockets; the run goes on and can be stopped).
 function enable(on) {
   for (const b of $("controls").querySelectorAll("button, select, input")) b.disabled = !on;
+  $("stop").disabled = view.stopped || !(on || view.mayStop);
 }
 
 function onStatus(s) {

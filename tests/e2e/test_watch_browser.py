@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import time
 
 from playwright.sync_api import TimeoutError as PlaywrightTimeout
@@ -155,9 +156,18 @@ def test_watch_eight_strategies_as_a_newcomer_sees_them(browser, app_server, sho
     close_software_rendering_notice(page, frame)
     page.screenshot(path=str(shots / "watch-8.png"))
 
+    # the status socket drops (a busy machine, a proxy) and the new one hears nothing back yet: Stop, which
+    # goes over HTTP with the run's token, stays available meanwhile
+    page.route_web_socket(re.compile(r"/ws/runs/"), lambda ws: None)  # answered by nobody
+    page.evaluate("view.socket.close()")
+    page.wait_for_timeout(2000)  # the page reopens its socket after 0.5 s
+    assert page.locator("#state").inner_text() == "reconnecting…"
+    assert not page.locator("#stop").is_disabled()
     page.click("#stop")
     page.wait_for_function("document.querySelector('#state').innerText === 'stopped'", timeout=30_000)
     page.wait_for_timeout(2000)  # the run's socket closes after the stop: the state must stay "stopped"
     assert page.locator("#state").inner_text() == "stopped"
+    run_id = page.url.split("run=")[1]
+    assert page.request.get(f"{app_server.url}/api/runs/{run_id}").status == 404  # stopped for real
     assert not errors, errors
     assert not missing, missing  # /favicon.ico among them before
