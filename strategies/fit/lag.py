@@ -69,7 +69,9 @@ Why these: they are what the paper's intra-slice variables carry (the visible ta
 J) reduced to what changes a decision — where the target to pursue is, whether there is something to
 read, whether money is left — and what the decision is (how one moves, whether one pays to look). Finer
 states (range, several targets) would split the windows into more strata than an episode has rows.
-Classes and feature values are not used: the decision to look does not see them.
+Classes and feature values are not used: the decision to look does not see them. False alarms (a
+recognition that detects nothing, logged as `?k.0` in `visible`) are left out of O_k: the log keeps no
+position for them, so their bearing cannot be coded, and there is nothing in them to read.
 
 Why D_{k-1} is in every window (the paper's intra-slice network holds the decisions beside o and J; the
 option `previous_decision=False` drops it): a decision persists through internal state the observation
@@ -291,7 +293,8 @@ def _decision_code(row: Mapping[str, Any], kind: str | None, v_max: float, w_max
 
 
 def _target_state(row, positions, classified, revealed, n_features, spent, centre) -> int:
-    visible = [tid for tid in row.get("visible") or () if tid not in classified]  # nearest first
+    # nearest first; a false alarm ("?k.0") is left out: the log keeps no position to code its bearing by
+    visible = [tid for tid in row.get("visible") or () if tid not in classified and tid in positions]
     active = set(row.get("active") or ())
     for tid in visible:  # a target to read comes first, as for π_I; then the nearest one to pursue
         if tid in active:

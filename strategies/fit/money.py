@@ -175,7 +175,8 @@ def decisions_from_log(
     tests: list[tuple[int, str, str]] = []  # (row, kind, target) of accepted tests
     for r, row in enumerate(steps):
         for tid in row.get("visible") or ():
-            detect_step.setdefault(tid, r + 1)
+            if tid in targets:  # a false alarm ("?k.0") has no position and pays nothing: not a candidate
+                detect_step.setdefault(tid, r + 1)
         test, outcome = row.get("test"), row.get("outcome")
         if test and outcome and outcome.get("accepted"):
             tid = test["target"]

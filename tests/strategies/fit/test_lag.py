@@ -301,3 +301,18 @@ def test_refusals(episode_logs):
     with pytest.raises(ValueError, match="step row k=3: missing or bad field 'action'"):
         fit_lag([parse_rows([episode_logs[0].header, *steps])])
     assert math.isfinite(fit_lag(episode_logs, max_lag=2).conditions["none"].tests[0].g)
+
+
+def test_false_alarms_are_left_out_of_the_observation():
+    """A false alarm (`?k.0`, no position in the header) in view codes as nothing in view, not as a crash."""
+    log = MemoryLog()
+    run_episode(Episode(load_scenario("lab-1"), "time=20", 0), make_strategy("adaptive-switch"), log=log)
+    episode = parse_rows(log.rows)
+    alarms = [
+        i for i, row in enumerate(episode.steps) if any(t.startswith("?") for t in row.get("visible") or ())
+    ]
+    assert alarms
+    only_alarms = [i for i in alarms if all(t.startswith("?") for t in episode.steps[i]["visible"])]
+    coded = encode_episode(episode)
+    none = OBSERVATION_STATES.index("none")
+    assert only_alarms and all(coded.observation[i] == none for i in only_alarms)

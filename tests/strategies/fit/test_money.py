@@ -327,3 +327,17 @@ def test_recovery_table_reports_r_and_bias():
     rows = recovery_table(true, rec, ["a", "b"])
     assert rows[0]["pearson_r"] == pytest.approx(1.0) and rows[0]["bias"] == pytest.approx(3.5)
     assert rows[1]["n"] == 3
+
+
+def test_false_alarms_in_view_are_not_candidates():
+    """lab-1 recognises false alarms (`?k.0` in `visible`, no position): a participant's hunt there is read,
+    and no decision offers a false alarm (it crashed the fit on study hunts before)."""
+    log = MemoryLog()
+    run_episode(
+        Episode(load_scenario("lab-1"), "money+time=20", 0), make_strategy("adaptive-switch"), log=log
+    )
+    episode = parse_rows(log.rows)
+    assert any(t.startswith("?") for row in episode.steps for t in row.get("visible") or ())
+    decisions = decisions_from_log(episode)
+    assert decisions
+    assert not any(c[0].startswith("?") for d in decisions for c in d.choices)
