@@ -22,7 +22,7 @@ fits read (`app.commands.fit.command`).
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -134,13 +134,25 @@ def session_group(session: SessionSummary, participant: Participant) -> str | No
     return None if group is None else str(group)
 
 
-def study_logs(store: Store, study_id: str, *, include_pilot: bool = False) -> StudyLogs:
-    """The included participants' episode and passive logs, labelled (see the module docstring). An unknown
+def study_logs(
+    store: Store, study_id: str, *, include_pilot: bool = False, participants: Sequence[str] | None = None
+) -> StudyLogs:
+    """The included participants' episode and passive logs, labelled (see the module docstring); with
+    `participants`, only theirs, each of whom must be included (ValueError naming who is not). An unknown
     study raises `UnknownStudy` (a KeyError naming it)."""
     if not any(s.id == study_id for s in store.list_studies()):
         raise UnknownStudy(study_id)
     people = study_people(store.list_participants(study_id), include_pilot=include_pilot)
     by_id = {p.id: p for p in people.included}
+    if participants is not None:
+        missing = [p for p in participants if p not in by_id]
+        if missing:
+            raise ValueError(
+                f"study {study_id}: not among its included participants (excluded, withdrawn, a pilot "
+                f"without --include-pilot, or not in the study): {', '.join(missing)}"
+            )
+        not_selected = len(by_id) - len(set(participants))
+        by_id = {p: by_id[p] for p in participants}
     episodes: list[LabelledEpisode] = []
     passive: list[LabelledPassive] = []
     notes: list[str] = []
@@ -157,6 +169,7 @@ def study_logs(store: Store, study_id: str, *, include_pilot: bool = False) -> S
             "excluded": len(people.excluded),
             "deleted": people.n_deleted,
             "pilot": people.n_pilots_left_out,
+            **({} if participants is None else {"not_selected": not_selected}),
         },
         notes=tuple(notes),
     )

@@ -5,6 +5,7 @@ for the API, `docs/store.md` for the schema, the batching of live logs and the e
 """
 
 from app.store.engine import database_url_for
+from app.store.fit_jobs import FitJob, UnknownFitJob
 from app.store.migrate import DatabaseVersionError
 from app.store.records import (
     DuplicateImport,
@@ -30,6 +31,7 @@ __all__ = [
     "DuplicateImport",
     "EpisodeSink",
     "EpisodeSummary",
+    "FitJob",
     "NoPassiveLog",
     "Participant",
     "ParticipantEvent",
@@ -38,6 +40,7 @@ __all__ = [
     "SessionSummary",
     "Store",
     "Study",
+    "UnknownFitJob",
     "UnknownParticipant",
     "UnknownRecord",
     "UnknownSession",

@@ -62,6 +62,9 @@ DECISION_KINDS = ("observe", "classify")
 # participant_events.kind; `reentry`: an entry (consent agreed again) that found the person already enrolled
 EVENT_KINDS = ("device", "fullscreen", "attention", "debrief", "reentry")
 SIDES = passive_log.SIDES
+# fit_jobs: the analyses a job runs (`treasurehunt fit ANALYSIS`) and a job's states (app.store.fit_jobs)
+FIT_ANALYSES = ("passive", "money", "lag", "fog")
+FIT_JOB_STATES = ("queued", "running", "done", "failed", "cancelled", "interrupted")
 
 # Named constraints, so that a later migration can drop or alter them on every backend.
 NAMING_CONVENTION = {
@@ -310,3 +313,31 @@ class ConfigRow(Base):
 
     key: Mapped[str] = mapped_column(String, primary_key=True)
     value: Mapped[str] = mapped_column(Text)
+
+
+class FitJobRow(Base):
+    """A fit of a study's data run by the web app (`app.results.jobs`): what to fit, where it stands, what
+    the fit wrote (each file's text, exactly as `treasurehunt fit` writes it)."""
+
+    __tablename__ = "fit_jobs"
+    __table_args__ = (
+        CheckConstraint(_in("analysis", FIT_ANALYSES), name="analysis"),
+        CheckConstraint(_in("state", FIT_JOB_STATES), name="state"),
+        Index("ix_fit_jobs_study_id_created_at", "study_id", "created_at"),
+    )
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    study_id: Mapped[str] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"))
+    analysis: Mapped[str] = mapped_column(String(16))
+    participants: Mapped[Any] = mapped_column(JsonText, nullable=True)  # ids; null: every included one
+    include_pilot: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
+    state: Mapped[str] = mapped_column(String(16))
+    runner: Mapped[str | None] = mapped_column(String(64))  # the server process running it (worker id)
+    attempts: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    cancel_requested: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
+    progress: Mapped[Any] = mapped_column(JsonText, nullable=True)  # the fit's stages, as it reported them
+    files: Mapped[Any] = mapped_column(JsonText, nullable=True)  # {file name: text} of a finished fit
+    error: Mapped[str | None] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
+    finished_at: Mapped[datetime | None] = mapped_column(UtcDateTime)

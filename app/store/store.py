@@ -7,6 +7,7 @@
 | for the exports (`tables`), settings | |
 | passive trials and a session's passive log | `app.store.passive.PassiveTrials` |
 | studies, participants, their events | `app.store.people.StudiesAndParticipants` |
+| fit jobs (a study's fits run by the web app) | `app.store.fit_jobs.FitJobs` |
 
 Opening a store migrates its database to the newest schema (`app.store.migrate`). Every method runs in a
 transaction of its own (an import: one per file) on a connection of its own, so any thread may call any
@@ -35,6 +36,7 @@ from sqlalchemy import Text, cast, func, insert, select
 from sqlalchemy.orm import Session
 
 from app.store.base import dialect_insert, json_value
+from app.store.fit_jobs import FitJobs
 from app.store.models import (
     SESSION_KINDS,
     SESSION_SOURCES,
@@ -66,7 +68,7 @@ from sim.metrics import metrics_from_log
 _YIELD_PER = 2000  # rows fetched at a time when streaming a log out
 
 
-class Store(PassiveTrials, StudiesAndParticipants):
+class Store(PassiveTrials, StudiesAndParticipants, FitJobs):
     # -- sessions ----------------------------------------------------------------------------------------
 
     def create_session(

@@ -4,8 +4,9 @@ the routes through app.web.deps).
 On start (the lifespan): open the store (migrating it to the current schema), set up the hash of the
 experimenter token, close what a crash of this process left open (`recover_after_crash`), warm the sensing
 kernels in the background. On stop (SIGINT or SIGTERM, through
-uvicorn): close every run (unfinished episodes end with `stopped`, rows are committed, viser servers
-stop and free their ports), then close the store.
+uvicorn): stop the fit jobs' runner (a running fit is killed and marked interrupted), close every run
+(unfinished episodes end with `stopped`, rows are committed, viser servers stop and free their ports),
+then close the store.
 
 Errors: each refusal of the study runner and the hunts answers its own status (app.web.errors, registered
 here); an unexpected exception answers 500 with `{"detail": "internal error"}`: no stack trace and no path
@@ -22,14 +23,17 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI, WebSocket
 from fastapi.concurrency import run_in_threadpool
 from fastapi.staticfiles import StaticFiles
+from sqlalchemy.engine import make_url
 
 import sim
 from app.live.hunts import Hunts
 from app.live.manager import AnonymousLimits, RunManager
+from app.results.jobs import FitJobRunner
 from app.store import Store, database_url_for
+from app.store.engine import is_memory_sqlite
 from app.study.runner import StudyRunner
 from app.study.steps.active import CRASH_END_REASON, ActiveTrialSpec
-from app.web import data, errors, pages, results, runs, studies, study
+from app.web import data, errors, fits, pages, results, runs, studies, study
 from app.web.auth import ensure_admin_token
 from app.web.bodies import BodyLimit
 from app.web.caching import NoStore
@@ -116,12 +120,23 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
             )
         )
         app.state.hunts = hunts
+        # a study's fits, in child processes that open the database themselves: not an in-memory one
+        fit_jobs = (
+            None
+            if is_memory_sqlite(make_url(url))
+            else FitJobRunner(store, url, runner=settings.worker_id or "main", workers=settings.fit_workers)
+        )
+        if fit_jobs is not None:
+            await run_in_threadpool(fit_jobs.start)
+        app.state.fit_jobs = fit_jobs
         threading.Thread(target=_warm_up, name="warm-up", daemon=True).start()
         if warm_hunt_workers:
             threading.Thread(target=hunts.warm, name="hunt-workers", daemon=True).start()
         try:
             yield
         finally:
+            if fit_jobs is not None:
+                await run_in_threadpool(fit_jobs.stop)
             await run_in_threadpool(run_manager.close)
             await run_in_threadpool(hunts.close)
             await run_in_threadpool(store.close)
@@ -145,6 +160,7 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
     app.include_router(data.router)
     app.include_router(study.router)
     app.include_router(results.router)
+    app.include_router(fits.router)
     app.include_router(studies.router)
     app.mount("/static", StaticFiles(directory=settings.static_dir), name="static")
     for kind, handler in errors.HANDLERS.items():

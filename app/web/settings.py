@@ -15,6 +15,7 @@
 | allowed_origins | TREASUREHUNT_ALLOWED_ORIGINS | more origins for websockets (JSON list): a proxy's |
 | worker_id | TREASUREHUNT_WORKER_ID | none; `a`: run ids `a-…`, cookie th_instance=a (several instances) |
 | hunt_workers | TREASUREHUNT_HUNT_WORKERS | one per core: processes the hunts run in (0: none) |
+| fit_workers | TREASUREHUNT_FIT_WORKERS | 1 fit job at a time in this process's children (0: none here) |
 """
 
 from __future__ import annotations
@@ -50,6 +51,9 @@ class Settings(BaseSettings):
     worker_id: str = Field("", pattern=r"^[a-z0-9]{0,16}$")
     # the participants' hunts run in this many worker processes (app.live.hunts); None: one per core
     hunt_workers: int | None = Field(None, ge=0, le=64)
+    # a study's fits (app.results.jobs) run in this many child processes at once; 0: this instance runs
+    # none (with several instances sharing a database, any instance with workers takes the queued jobs)
+    fit_workers: int = Field(1, ge=0, le=16)
 
     @property
     def max_import_bytes(self) -> int:

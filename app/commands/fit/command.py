@@ -78,6 +78,20 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
             action="store_true",
             help=f"with {STUDY_PREFIX}ID: fit the pilot participants (the experimenter's previews) too",
         )
+        p.add_argument(
+            "--participants",
+            type=participant_ids,
+            default=None,
+            metavar="ID,ID...",
+            help=f"with {STUDY_PREFIX}ID: fit only these of its included participants (default: all)",
+        )
+        p.add_argument(
+            "--progress",
+            type=Path,
+            default=None,
+            metavar="FILE",
+            help="append the fit's progress to FILE, a JSON line per update (the web app's fit jobs read it)",
+        )
         module = _module(name)
         module.add_fit_arguments(p)
         p.set_defaults(handler=_reading_sessions(module.run_fit))
@@ -100,6 +114,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         p.set_defaults(handler=module.run_recover)
 
 
+def participant_ids(text: str) -> tuple[str, ...]:
+    ids = tuple(dict.fromkeys(p.strip() for p in text.split(",") if p.strip()))
+    if not ids:
+        raise argparse.ArgumentTypeError("give participant ids separated by commas")
+    return ids
+
+
 SESSION_PREFIX = "session:"
 STUDY_PREFIX = "study:"
 
@@ -114,6 +135,8 @@ def _reading_sessions(handler):
         import tempfile
 
         items = [str(p) for p in args.logs]
+        if args.participants is not None and not any(i.startswith(STUDY_PREFIX) for i in items):
+            raise ValueError(f"--participants selects among the participants of a {STUDY_PREFIX}ID source")
         args.labels, args.sources = {}, []
         with tempfile.TemporaryDirectory() as tmp, _StoreOnDemand(args) as store:
             paths: list[Path] = []
@@ -191,7 +214,7 @@ def _study_files(store, args: argparse.Namespace, study_id: str, folder: Path) -
     from app.store import UnknownStudy
 
     try:
-        logs = study_logs(store, study_id, include_pilot=args.include_pilot)
+        logs = study_logs(store, study_id, include_pilot=args.include_pilot, participants=args.participants)
     except UnknownStudy:
         known = sorted(s.id for s in store.list_studies())
         raise ValueError(
@@ -241,7 +264,7 @@ def _export_files(args: argparse.Namespace, folder: Path) -> list[Path]:
 
 
 def _nothing(logs, what: str, subject: str = "the study") -> str:
-    left = ", ".join(f"{n} {why}" for why, n in logs.left_out.items() if n)
+    left = ", ".join(f"{n} {why.replace('_', ' ')}" for why, n in logs.left_out.items() if n)
     return (
         f"{subject} has no {what} of its included participants ({logs.participants} included"
         f"{'; left out: ' + left if left else ''}): nothing to fit"

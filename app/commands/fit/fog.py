@@ -140,25 +140,29 @@ def replay_logs(found, scenario_files: list[str], progress=None) -> list:
 
 
 def run_fit(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from app.commands.fit.logs import CONSOLE_PARTICIPANTS, load_fit_episodes
+    from app.commands.fit.progress import FitProgress
     from strategies.fit.fog import bic, fit_adaptive, fit_forward
     from strategies.params import save_params
 
     out = Path(args.out)
-    found = load_fit_episodes(list(args.logs), getattr(args, "labels", None), reject=_not_fog)
-    with tqdm(desc="replaying episodes", unit="episode", file=sys.stderr, leave=False, disable=None) as bar:
-        episodes = replay_logs(found, args.scenario, bar.update)
+    progress = FitProgress.of(args)
+    found = load_fit_episodes(
+        list(args.logs), getattr(args, "labels", None), reject=_not_fog, progress=progress
+    )
+    whose = [e.label and e.label.participant for e in found.used]
+    with progress.counter("replaying episodes", "episode", len(found.used), whose) as count:
+        episodes = replay_logs(found, args.scenario, count)
     started = time.perf_counter()
-    with tqdm(total=None, desc="fitting AdaptiveSwitch", file=sys.stderr, disable=None) as bar:
-        adaptive = fit_adaptive(episodes, k_grid=args.k_grid, lapse=args.lapse, progress=bar.update)
+    with progress.counter("fitting AdaptiveSwitch", "K") as count:
+        adaptive = fit_adaptive(episodes, k_grid=args.k_grid, lapse=args.lapse, progress=count)
     forward = fit_forward(episodes, lapse=args.lapse)
     for flag in (*adaptive.flags, *forward.flags):
         print(f"treasurehunt: warning: {flag.message}", file=sys.stderr)
     fit_s = time.perf_counter() - started
     forward_path = out.with_name(out.stem + ".forward-explore.json")
     report_path = out.with_name(out.stem + ".report.json")
+    out.parent.mkdir(parents=True, exist_ok=True)
     save_params("adaptive-switch", adaptive.params, out)
     save_params("forward-explore", forward.params, forward_path)
     report = _report(episodes, adaptive, forward, args, fit_s, found)

@@ -86,11 +86,15 @@ def _fit_options(args: argparse.Namespace) -> dict:
 
 def run_fit(args: argparse.Namespace) -> int:
     from app.commands.fit.logs import by_group, load_fit_episodes
+    from app.commands.fit.progress import FitProgress
     from strategies.fit.lag import fit_lag
 
-    found = load_fit_episodes(args.logs, getattr(args, "labels", None))
+    progress = FitProgress.of(args)
+    found = load_fit_episodes(args.logs, getattr(args, "labels", None), progress=progress)
     logs = [e.log for e in found.used]
-    result = fit_lag(logs, **_fit_options(args), seed=args.seed)
+    with progress.counter("lag tests", "fit", 1) as count:
+        result = fit_lag(logs, **_fit_options(args), seed=args.seed)
+        count(1)
     document = result.to_document() | {
         "participants": (participants := _participants(found)),
         "groups": by_group(participants, ("n_episodes",)),

@@ -14,10 +14,12 @@ folder).
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from app.commands.fit.progress import FitProgress
 
 # the end reasons of an episode that ran to its own end (sim.episode): time up, every target classified
 OWN_ENDS = ("time_up", "all_classified")
@@ -137,14 +139,17 @@ def skip_reason(log: Any) -> str | None:
 
 
 def load_fit_episodes(
-    paths: list[Path], labels: dict | None = None, reject: Callable[[Any], str | None] | None = None
+    paths: list[Path],
+    labels: dict | None = None,
+    reject: Callable[[Any], str | None] | None = None,
+    progress: FitProgress | None = None,
 ) -> FitEpisodes:
     """Every episode of the files, split into those a fit uses and those it skips, with the reason
     (`skip_reason`, then `reject`: the analysis' own). `labels` maps a file to its study label. None used:
     a ValueError saying what was skipped, or that the files hold no episode."""
     labels = labels or {}
     used, skipped = [], []
-    for path in paths:
+    for path in (progress or FitProgress(None)).over(paths, "reading logs", "file", whose(paths, labels)):
         logs = load_episode_logs([path])
         label = labels.get(path)
         for i, log in enumerate(logs):
@@ -182,7 +187,15 @@ def load_episode_logs(paths: list[Path]) -> list:
     return logs
 
 
-def load_passive_logs(paths: list[Path]) -> list:
+def whose(paths: Sequence[Path], labels: Mapping | None) -> list[str | None]:
+    """The participant of each file (None for a plain log file), for a progress bar per participant."""
+    labels = labels or {}
+    return [labels[p].participant if p in labels else None for p in paths]
+
+
+def load_passive_logs(
+    paths: list[Path], labels: Mapping | None = None, progress: FitProgress | None = None
+) -> list:
     """The passive logs (`sim.passive_log`) of the given files, one per file. A trial the fit cannot use
     (`strategies.fit.passive.check_trial`: an unknown phase, a deadline that is not positive, a response
     on a timed-out or interrupted trial) is a ValueError naming the file, its line and the value."""
@@ -190,7 +203,7 @@ def load_passive_logs(paths: list[Path]) -> list:
     from strategies.fit.passive import check_trial
 
     logs = []
-    for path in paths:
+    for path in (progress or FitProgress(None)).over(paths, "reading logs", "file", whose(paths, labels)):
         log = read_passive_log(path)
         lines = None
         for i, trial in enumerate(log.trials):

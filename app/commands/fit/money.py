@@ -130,9 +130,8 @@ def params_part(fit: Any, reach_m: float, force: bool) -> dict[str, Any]:
 
 
 def run_fit(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from app.commands.fit.logs import CONSOLE_PARTICIPANTS, by_group, load_fit_episodes
+    from app.commands.fit.progress import FitProgress
     from strategies.fit.money import (
         MIN_BOOTSTRAP_EPISODES,
         CandidateModel,
@@ -140,18 +139,19 @@ def run_fit(args: argparse.Namespace) -> int:
         fit_decisions,
     )
 
-    found = load_fit_episodes(args.logs, getattr(args, "labels", None))
+    progress = FitProgress.of(args)
+    found = load_fit_episodes(args.logs, getattr(args, "labels", None), progress=progress)
     logs = [e.log for e in found.used]  # a decision's `episode` is its place here
     skipped: dict[str, list] = {}
     by_condition = decisions_by_condition(
-        tqdm(logs, desc="decision points", unit="episode", leave=False, disable=None),
+        progress.over(
+            logs, "decision points", "episode", [e.label and e.label.participant for e in found.used]
+        ),
         CandidateModel(args.reach_m),
         skipped,
     )
     fits = {}
-    for name in tqdm(
-        sorted(by_condition), desc="fit + bootstrap", unit="condition", leave=False, disable=None
-    ):
+    for name in progress.over(sorted(by_condition), "fit + bootstrap", "condition"):
         fits[name] = fit_decisions(
             by_condition[name], condition=name, n_bootstrap=args.bootstrap, seed=args.seed
         )

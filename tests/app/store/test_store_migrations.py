@@ -22,6 +22,7 @@ TABLES = {
     "passive_trials",
     "participant_events",
     "app_config",
+    "fit_jobs",
 }
 
 

@@ -16,6 +16,7 @@ DOWNLOADS = {
     "/api/studies/{study_id}/results/{plot}.png": "image/png",
     "/api/studies/{study_id}/results/{plot}.svg": "image/svg+xml",
     "/api/studies/{study_id}/results/{plot}.csv": "text/csv",
+    "/api/fits/{job_id}/files/{name}": "application/json",  # a fit's file, whatever it holds
 }
 
 

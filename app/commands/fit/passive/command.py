@@ -43,9 +43,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
 from app.commands.fit.passive.document import RT_ASSUMPTION, document
+from app.commands.fit.progress import FitProgress
 from app.commands.options import cue_validities
 
 HEURISTIC_NAMES = (
@@ -95,27 +95,23 @@ def add_recover_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def progress(desc: str):
-    """A progress bar on stderr over the groups (or agents) of a loop."""
-    from tqdm import tqdm
-
-    return lambda it: tqdm(list(it), desc=desc, unit="group", file=sys.stderr, leave=False)
-
-
 def run_fit(args: argparse.Namespace) -> int:
     from app.commands.fit.logs import load_passive_logs
     from app.commands.fit.passive.figures import fit_figures
     from app.commands.fit.passive.tables import write_tables
     from strategies.fit.passive import fit_passive
 
-    logs = load_passive_logs(args.logs)
+    labels = getattr(args, "labels", {})
+    progress = FitProgress.of(args)
+    logs = load_passive_logs(args.logs, labels, progress)
     result = fit_passive(
         logs,
         include_training=args.include_training,
-        each=progress("fit passive"),
+        each=lambda groups: progress.over(
+            groups := list(groups), "fit passive", "group", [g.participant for g in groups]
+        ),
         response_times=not args.no_rt,
     )
-    labels = getattr(args, "labels", {})
     # a study's logs are temporary files (study:ID) or the export's: name them by whose they are
     names = [f"study {labels[p].study}: {labels[p].describe()}" if p in labels else str(p) for p in args.logs]
     doc = document(result, names) | {"studies": list(getattr(args, "sources", []))}

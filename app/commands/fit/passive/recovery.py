@@ -11,10 +11,10 @@ import math
 import sys
 from pathlib import Path
 
-from app.commands.fit.passive.command import progress
 from app.commands.fit.passive.document import RT_ASSUMPTION
 from app.commands.fit.passive.figures import recovery_figures, rt_figure
 from app.commands.fit.passive.tables import write_csv
+from app.commands.fit.progress import FitProgress
 
 LEVELS = ("none", "moderate", "intense")
 
@@ -126,7 +126,9 @@ def run_recover(args: argparse.Namespace) -> int:
         write_passive_log(path, header, trial_records(trials, answers, rts))
         paths.append(path)
 
-    result = fit_passive(load_passive_logs(paths), each=progress("fit"))
+    result = fit_passive(
+        load_passive_logs(paths), each=lambda groups: FitProgress(None).over(groups, "fit", "group")
+    )
     fits = {f.participant: f for f in result.groups}
     missing = sorted(set(truth) - set(fits))
     if missing:

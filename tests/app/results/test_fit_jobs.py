@@ -1,0 +1,144 @@
+"""Fit jobs run by `FitJobRunner`: the child is `treasurehunt fit` itself, so a job's JSON is the CLI's byte
+for byte; progress per stage and per participant; a failed fit keeps the CLI's error; a cancel kills the
+fit; a runner stopped while a fit runs leaves it interrupted, and a resumed job gives the same JSON."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+from app.cli import main
+from app.results.fit_summary import fit_summary
+from app.results.jobs import FitJobRunner
+from app.store import Store
+from tests.app.results.helpers import build_study
+
+
+@pytest.fixture
+def built(db_url):
+    with Store(db_url) as store:
+        yield store, build_study(store, n=4)
+
+
+def wait_for(store: Store, job_id: str, states: tuple[str, ...], timeout_s: float = 120.0):
+    deadline = time.monotonic() + timeout_s
+    while (job := store.fit_job(job_id)).state not in states:
+        assert time.monotonic() < deadline, f"job still {job.state}"
+        time.sleep(0.05)
+    return job
+
+
+def cli_json(db_url: str, analysis: str, study: str, out, *extra: str) -> dict[str, str]:
+    """What `treasurehunt fit` writes, run here in the test's process."""
+    argv = [
+        "fit",
+        analysis,
+        f"study:{study}",
+        "--database-url",
+        db_url,
+        "--out",
+        str(out / "fit.json"),
+        *extra,
+    ]
+    assert main(argv) == 0
+    return {p.name: p.read_text(encoding="utf-8") for p in sorted(out.glob("*.json"))}
+
+
+def test_a_job_writes_what_the_cli_writes_and_reports_progress_per_participant(built, db_url, tmp_path):
+    store, study = built
+    runner = FitJobRunner(store, db_url, "main")
+    runner.start()
+    try:
+        money = store.create_fit_job(study.study, "money")
+        fog = store.create_fit_job(study.study, "fog", study.participants[:2])
+        runner.wake()
+        done_money = wait_for(store, money, ("done", "failed"))
+        done_fog = wait_for(store, fog, ("done", "failed"))
+    finally:
+        runner.stop()
+    assert (done_money.state, done_money.error) == ("done", None)
+    assert done_money.files == cli_json(db_url, "money", study.study, tmp_path / "money")
+    cli_fog = cli_json(
+        db_url, "fog", study.study, tmp_path / "fog", "--participants", ",".join(study.participants[:2])
+    )
+    assert (
+        sorted(done_fog.files)
+        == sorted(cli_fog)
+        == ["fit.forward-explore.json", "fit.json", "fit.report.json"]
+    )
+    for name in ("fit.json", "fit.forward-explore.json"):  # the parameter files: byte for byte
+        assert done_fog.files[name] == cli_fog[name]
+
+    def untimed(text: str) -> dict:  # the report says how long the fit took (fit_s): all else is equal
+        return {k: v for k, v in json.loads(text).items() if k != "fit_s"}
+
+    assert untimed(done_fog.files["fit.report.json"]) == untimed(cli_fog["fit.report.json"])
+    stages = {s["stage"]: s for s in done_money.progress["stages"]}
+    assert list(stages) == ["reading logs", "decision points", "fit + bootstrap"]
+    assert all(s["done"] == s["total"] for s in stages.values())
+    included = set(study.participants[:4]) - {study.excluded}
+    assert set(stages["reading logs"]["items"]) == included  # a bar per participant can be drawn
+    fog_people = {s["stage"]: s for s in done_fog.progress["stages"]}["replaying episodes"]["items"]
+    assert set(fog_people) == set(study.participants[:2])
+    summary = fit_summary("fog", done_fog.files)
+    per_participant = summary["tables"][-1]
+    assert {r[0] for r in per_participant["rows"]} == set(study.participants[:2])
+    assert summary["flags"] and all(f["reason"] for f in summary["flags"])
+
+
+def test_a_failed_fit_keeps_the_clis_error(built, db_url):
+    store, study = built
+    runner = FitJobRunner(store, db_url, "main")
+    runner.start()
+    try:
+        # the helper's passive trials have no passive log header: the CLI refuses, in one line
+        job = wait_for(store, store.create_fit_job(study.study, "passive"), ("done", "failed"))
+    finally:
+        runner.stop()
+    assert job.state == "failed" and job.files is None
+    assert "exit 2" in job.error and "no passive trials of its included participants" in job.error
+
+
+def test_a_cancel_kills_the_fit_and_a_stopped_runner_leaves_its_job_interrupted(built, db_url, tmp_path):
+    store, study = built
+    runner = FitJobRunner(store, db_url, "main")
+    runner.start()
+    try:
+        job_id = store.create_fit_job(study.study, "lag")
+        runner.wake()
+        running = wait_for(store, job_id, ("running",))
+        store.cancel_fit_job(job_id)
+        runner.wake()
+        cancelled = wait_for(store, job_id, ("cancelled", "done"))
+        assert cancelled.state == "cancelled" and cancelled.files is None  # the child needs > 1 s to import
+        assert running.runner == "main"
+        store.resume_fit_job(job_id)
+        runner.wake()
+        wait_for(store, job_id, ("running",))
+    finally:
+        runner.stop()  # the server stops while the fit runs
+    interrupted = store.fit_job(job_id)
+    assert interrupted.state == "interrupted" and "resume it" in interrupted.error
+    again = FitJobRunner(store, db_url, "main")
+    again.start()
+    try:
+        store.resume_fit_job(job_id)
+        again.wake()
+        done = wait_for(store, job_id, ("done", "failed"))
+    finally:
+        again.stop()
+    assert (done.state, done.attempts) == ("done", 3)
+    assert done.files == cli_json(db_url, "lag", study.study, tmp_path / "lag")
+
+
+def test_a_runner_marks_only_its_own_running_jobs_interrupted(built, db_url):
+    store, study = built
+    mine, theirs = (store.create_fit_job(study.study, "lag") for _ in range(2))
+    assert store.claim_fit_job("a").id == mine
+    assert store.claim_fit_job("b").id == theirs
+    runner = FitJobRunner(store, db_url, "a", workers=0)  # an instance that runs no fits itself
+    assert runner.start() == [mine]
+    runner.stop()
+    assert (store.fit_job(mine).state, store.fit_job(theirs).state) == ("interrupted", "running")
