@@ -156,6 +156,7 @@ class FitJobRunner:
             return
         log.info("fit job %s: %s of %s started (pid %d)", job.id, job.analysis, job.study_id, process.pid)
         self._running[job.id] = _Running(job, process, folder, stderr)
+        self.store.set_fit_job_progress(job.id, {"stages": [], "pid": process.pid, "at": time.time()})
 
     def _watch(self, job_id: str) -> None:
         run = self._running[job_id]

@@ -5,7 +5,10 @@ fit; a runner stopped while a fit runs leaves it interrupted, and a resumed job 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -142,3 +145,33 @@ def test_a_runner_marks_only_its_own_running_jobs_interrupted(built, db_url):
     assert runner.start() == [mine]
     runner.stop()
     assert (store.fit_job(mine).state, store.fit_job(theirs).state) == ("interrupted", "running")
+
+
+def test_a_fit_child_dies_with_the_thread_that_started_it(tmp_path):
+    """The parent-death signal: a killed server takes its fits with it (a child that would live 60 s)."""
+    script = (
+        "import subprocess, sys, time\n"
+        "from app.results.jobs import _die_with_parent\n"
+        "p = subprocess.Popen(['sleep', '60'], preexec_fn=_die_with_parent)\n"
+        "print(p.pid, flush=True)\n"
+        "time.sleep(60)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        child = int(parent.stdout.readline())
+        assert alive(child)
+        parent.kill()
+        parent.wait(timeout=30)
+        deadline = time.monotonic() + 10
+        while alive(child):
+            assert time.monotonic() < deadline, "the child outlived its killed parent"
+            time.sleep(0.05)
+    finally:
+        parent.kill()
+
+
+def alive(pid: int) -> bool:
+    try:
+        return "\nState:\tZ" not in Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return False

@@ -30,7 +30,11 @@ def test_a_job_is_queued_claimed_and_ends_with_its_files(store, study):
     assert store.fit_job(job_id).progress["stages"][0]["done"] == 1
     store.finish_fit_job(job_id, "done", files={"fit.json": '{"a": 1}\n'})
     done = store.fit_job(job_id)
-    assert (done.state, done.files, done.finished_at is not None) == ("done", {"fit.json": '{"a": 1}\n'}, True)
+    assert (done.state, done.files, done.finished_at is not None) == (
+        "done",
+        {"fit.json": '{"a": 1}\n'},
+        True,
+    )
     assert [j.id for j in store.list_fit_jobs(study_id)] == [job_id]
 
 
@@ -85,11 +89,11 @@ def test_bad_input_is_named(store, study):
         store.create_fit_job(study_id, "nope")
     with pytest.raises(UnknownStudy):
         store.create_fit_job("no-such-study", "money")
-    with pytest.raises(ValueError, match="not in study .*: someone"):
+    with pytest.raises(ValueError, match=r"not in study .*: someone"):
         store.create_fit_job(study_id, "money", [people[0], "someone"])
     other = store.create_study("other")
     stranger = store.create_participant(other, external_pid="X")
-    with pytest.raises(ValueError, match=f"not in study .*: {stranger}"):
+    with pytest.raises(ValueError, match=rf"not in study .*: {stranger}"):
         store.create_fit_job(study_id, "money", [stranger])
     with pytest.raises(ValueError, match="selects nobody"):
         store.create_fit_job(study_id, "money", [])
