@@ -58,7 +58,11 @@ async function showResults(study) {
       <th>timed out</th><th>accuracy [95 %]</th><th>RT q25 / median / q75 [ms]</th></tr></thead><tbody>${passive}</tbody></table></div>
     <p class="error" id="results-error"></p>
     ${figures}`;
-  $("results-close").onclick = () => { clearTimeout(resultsView.timer); resultsView.study = null; box.hidden = true; };
+  $("results-close").onclick = () => {
+    clearTimeout(resultsView.timer); resultsView.study = null; box.hidden = true;
+    clearTimeout(fitsView.timer); fitsView.study = null; $("fits").hidden = true;
+  };
+  if (fitsView.study !== study || $("fits").hidden) showFits(study);  // not at every refresh: a form is being filled
   for (const img of box.querySelectorAll("img.clickable")) {
     img.onclick = (e) => replayPanel(study, img, e);
     img.onmousemove = async (e) => {  // the panel under the pointer, named (a large study's panels have no labels)

@@ -4,9 +4,12 @@ selected whole in one click (copied by the user); /watch reruns it from those di
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
-from app.store import Store
+from app.cli import main
+from app.store import Store, database_url_for
 from sim.episode import Episode
 from sim.log import MemoryLog
 from sim.runner import run_episode
@@ -144,6 +147,64 @@ def test_a_study_s_results_show_its_plots_and_a_panel_click_replays_that_hunt(
         )
         page.wait_for_url("**/watch?run=*", timeout=30_000)
         assert first["participant_id"] == built.participants[0]
+        assert not errors, errors
+    finally:
+        context.close()
+
+
+@pytest.mark.parametrize(("width", "height"), [(800, 600), (1366, 768)])
+def test_a_fit_run_from_the_results_page_shows_its_progress_and_findings_and_gives_the_clis_json(
+    browser, app_server, shots, tmp_path, width, height
+):
+    built = build_study(app_server.app.state.store, n=4)
+    context = browser.new_context(viewport={"width": width, "height": height}, accept_downloads=True)
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    try:
+        page.goto(app_server.url + "/admin")
+        page.fill("#token", ADMIN_TOKEN)
+        page.click("button[type=submit]")
+        page.click(f"#studies button[data-results='{built.study}']")
+        page.wait_for_selector("#fit-form")
+        # every included participant, the money fit
+        page.select_option("#fit-analysis", "money")
+        page.click("#fit-form button[type=submit]")
+        page.wait_for_selector("#fit-jobs tbody tr[data-job]")
+        page.wait_for_function(
+            "document.querySelector('#fit-jobs tbody tr td.state').innerText.startsWith('done')",
+            timeout=120_000,
+        )
+        progress = page.inner_text("#fit-jobs tbody tr:first-child")
+        assert "reading logs" in progress and "decision points" in progress and "fit + bootstrap" in progress
+        assert "per participant (decision points): 4 of 4 done" in progress
+        # one chosen participant, the lag fit (the newest job is listed first)
+        page.check("#fits input[value=some]")
+        page.select_option("#fit-people", [built.participants[1]])
+        page.select_option("#fit-analysis", "lag")
+        page.click("#fit-form button[type=submit]")
+        page.wait_for_function(
+            "document.querySelectorAll('#fit-jobs tbody tr[data-job]').length === 2"
+            " && document.querySelector('#fit-jobs tbody tr td.state').innerText.startsWith('done')",
+            timeout=120_000,
+        )
+        assert "PROLIFIC-RESULTS-001" in page.inner_text("#fit-jobs tbody tr:first-child")
+        page.click("#fit-jobs tbody tr:first-child button[data-act=show]")
+        page.wait_for_selector("#fit-result table")
+        found = page.inner_text("#fit-result")
+        assert "pooled, per condition" in found and "What the data cannot tell" in found
+        per = page.locator("#fit-result h3:text('per participant') + div tbody tr")
+        assert per.count() == 1 and "PROLIFIC-RESULTS-001" in per.inner_text()
+        _no_sideways_overflow(page)
+        page.locator("#fits").screenshot(path=str(shots / f"fits-{width}x{height}.png"))
+        # the money job's JSON, downloaded from the page, is what `treasurehunt fit money` writes
+        with page.expect_download() as download:
+            page.click("#fit-jobs tbody tr:nth-child(2) a[download]")
+        got = Path(download.value.path()).read_bytes()
+        out = tmp_path / "cli" / "fit.json"
+        url = database_url_for(app_server.app.state.settings.data_dir)
+        assert main(["fit", "money", f"study:{built.study}", "--database-url", url, "--out", str(out)]) == 0
+        assert got == out.read_bytes()
         assert not errors, errors
     finally:
         context.close()
