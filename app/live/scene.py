@@ -43,6 +43,7 @@ TARGET_COLOURS = np.array(  # saturated: viser's lights wash pale colours out to
 )
 # One colour per lane, distinct up to 12 lanes (the table, the N_v plot and the 3D view use these; the
 # page gets them in each lane's status). None is near the depth rays' colour or the target states'.
+LABEL_CHARS = 28  # about a world's width of 3D text at the overview's distance
 LANE_COLOURS = (
     (230, 120, 30),  # orange
     (40, 120, 220),  # blue
@@ -111,6 +112,11 @@ def world_mesh(scenario: Scenario, offsets_m: Sequence[tuple[float, float]]) -> 
         copy.apply_translation((dx, dy, 0.0))
         placed.append(copy)
     return trimesh.util.concatenate(placed)
+
+
+def short_label(label: str, limit: int = LABEL_CHARS) -> str:
+    """A lane's name over its world, cut to fit above it (the metrics table beside the view has it whole)."""
+    return label if len(label) <= limit else label[: limit - 1].rstrip() + "…"
 
 
 class ObserverScene:
@@ -210,7 +216,9 @@ class ObserverScene:
             dx, dy = self.offsets_m[i]
             colour = LANE_COLOURS[i % len(LANE_COLOURS)]
             scene.add_label(
-                f"/lane{i}/label", label, position=(dx + ws.width_m / 2, dy + ws.height_m + 0.4, 0.8)
+                f"/lane{i}/label",
+                short_label(label),
+                position=(dx + ws.width_m / 2, dy + ws.height_m + 0.4, 0.8),
             )
             robot = scene.add_frame(f"/lane{i}/robot", show_axes=False)
             scene.add_mesh_simple(f"/lane{i}/robot/body", body.vertices, body.faces, color=colour)

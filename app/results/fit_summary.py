@@ -55,6 +55,12 @@ def fit_summary(analysis: str, files: Mapping[str, str]) -> dict[str, Any]:
     out = summarise(main, docs)
     out["analysis"] = analysis
     out["files"] = sorted(files)
+    # the parameter files among them: a robot each (`params_fit` of a /watch lane runs it)
+    out["robots"] = [
+        {"strategy": d["strategy"], "file": name}
+        for name, d in sorted(docs.items(), key=lambda item: (item[0] != OUT_NAME, item[0]))
+        if isinstance(d, dict) and isinstance(d.get("strategy"), str) and isinstance(d.get("params"), dict)
+    ]
     skipped = (main.get("skipped") if isinstance(main.get("skipped"), dict) else None) or (
         docs.get("fit.report.json", {}).get("skipped")
     )

@@ -3,16 +3,19 @@
 | part | from |
 |---|---|
 | the scenario | a shipped scenario's name or alias, an upload (`upload:<id>`), a stored session's (replay) |
-| the lanes | registered strategies (with an uploaded parameter file each, or none), a preset's, a replay's |
+| the lanes | registered strategies (with an uploaded parameter file each, a done fit job's, or none), |
+|  | a preset's, a replay's |
 | the condition and seed | as given, a preset's first condition, or the replayed session's |
 
 Refusals are `HTTPException`s: 404 names an unknown scenario, strategy, preset or session and lists what
-exists (`{message, known}`), 422 says what does not fit, 401 a replay without the experimenter token.
+exists (`{message, known}`), 422 says what does not fit, 401 a replay (or a fit job's parameters: they are
+fitted to participants' data) without the experimenter token.
 Nothing a browser names is opened as a server path.
 """
 
 from __future__ import annotations
 
+import json
 from typing import Any, Literal
 
 from fastapi import HTTPException
@@ -29,6 +32,12 @@ class LaneIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str = Field(min_length=1, max_length=64, description="a registered strategy")
     params_upload: str | None = Field(None, max_length=64, description="id of an uploaded parameter file")
+    params_fit: str | None = Field(
+        None,
+        max_length=200,
+        pattern=r"^[0-9a-f]{32}/[A-Za-z0-9._-]{1,100}$",
+        description="JOB/FILE: a parameter file a done fit job wrote (e.g. its fit.json); experimenter only",
+    )
 
 
 class RunIn(BaseModel):
@@ -79,11 +88,19 @@ def scenario_for(uploads: Uploads, name: str) -> tuple[Scenario, str, dict[str, 
     return scenario, scenario.id, {}
 
 
-def lane_for(uploads: Uploads, lane: LaneIn) -> LaneSpec:
+def lane_for(
+    uploads: Uploads, lane: LaneIn, store: Store | None = None, experimenter: bool = False
+) -> LaneSpec:
     from strategies.registry import REGISTRY, strategy_names
 
     if lane.name not in REGISTRY or lane.name == "replay":
         raise not_found("strategy", lane.name, [n for n in strategy_names() if n != "replay"])
+    if lane.params_fit is not None:
+        if lane.params_upload is not None:
+            raise HTTPException(422, f"{lane.name}: give params_upload or params_fit, not both")
+        if not experimenter or store is None:
+            raise HTTPException(401, "parameters fitted to participants' data need the experimenter token")
+        return fitted_lane(store, lane.name, lane.params_fit)
     if lane.params_upload is None:
         return LaneSpec(lane.name)
     item = uploads.get(lane.params_upload, "params")
@@ -92,6 +109,40 @@ def lane_for(uploads: Uploads, lane: LaneIn) -> LaneSpec:
             422, f"uploaded parameters {item['label']!r} are for {item['strategy']!r}, not {lane.name!r}"
         )
     return LaneSpec(lane.name, params=item["params"], params_source=item["label"])
+
+
+def fitted_lane(store: Store, strategy: str, where: str) -> LaneSpec:
+    """A lane driven by the parameters a done fit job wrote (`JOB/FILE`), labelled by whose data they fit."""
+    from app.store import UnknownFitJob, UnknownParticipant
+    from strategies.registry import parse_params
+
+    job_id, name = where.split("/", 1)
+    try:
+        job = store.fit_job(job_id)
+    except UnknownFitJob:
+        raise HTTPException(404, f"params_fit: no fit job {job_id!r}") from None
+    if job.state != "done":
+        raise HTTPException(409, f"params_fit: fit job {job_id} is {job.state}, not done")
+    files = job.files or {}
+    if name not in files:
+        raise HTTPException(
+            404, {"message": f"params_fit: job {job_id} wrote no {name!r}", "known": sorted(files)}
+        )
+    try:
+        params = parse_params(strategy, json.loads(files[name]), f"{job.analysis} fit {job_id[:8]}: {name}")
+    except ValueError as exc:  # another strategy's, or a fit that refused to write parameters (and why)
+        raise HTTPException(422, str(exc)) from None
+    if job.participants is None:
+        who = "every included participant"
+    elif len(job.participants) == 1:
+        try:
+            person = store.get_participant(job.participants[0])
+            who = person.external_pid or person.id[:8]
+        except UnknownParticipant:
+            who = job.participants[0][:8]
+    else:
+        who = f"{len(job.participants)} participants"
+    return LaneSpec(strategy, params=params, params_source=f"fitted to {who}, job {job_id[:8]}")
 
 
 def replay_lanes(
@@ -169,7 +220,7 @@ def build_spec(body: RunIn, *, max_lanes: int, uploads: Uploads, store: Store, e
         if body.scenario is None and scenario is None:
             body = body.model_copy(update={"scenario": preset.scenarios[0]})
         condition = condition or preset.conditions[0]
-    lanes += [lane_for(uploads, lane) for lane in names]
+    lanes += [lane_for(uploads, lane, store, experimenter) for lane in names]
     if scenario is None:
         if body.scenario is None:
             raise HTTPException(422, "give a scenario (or a preset, or a stored session to replay)")

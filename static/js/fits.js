@@ -4,6 +4,7 @@
 "use strict";
 const FIT_POLL_MS = 1500;  // while a job is queued or running
 const FOLD_ROWS = 12;
+const ROBOT_FAMILY = { fog: "fog", money: "money" };  // the hunts whose robot a fit's parameters drive
 const ANALYSES = [
   ["passive", "passive task: decision models, λ of the heuristics (and response times)"],
   ["money", "money: MaxEnt IRL of ω_B, ω_D, ω_J"],
@@ -131,11 +132,14 @@ async function refreshFits(study) {
   if (jobs.some((j) => j.state === "queued" || j.state === "running")) fitsView.timer = setTimeout(() => refreshFits(study), FIT_POLL_MS);
 }
 
-function fitTable(t) {
+// `beside(participant)`: the cell of a per-participant row that starts their fitted robot beside their hunt
+function fitTable(t, beside) {
   const named = t.columns[0] === "participant";
-  const rows = t.rows.map((r) => `<tr>${r.map((c, i) => `<td>${escapeHtml(i === 0 && named ? personName(c) : c)}</td>`).join("")}</tr>`).join("")
+  const extra = named && beside ? (r) => `<td>${beside(r[0])}</td>` : () => "";
+  const rows = t.rows.map((r) => `<tr>${r.map((c, i) => `<td>${escapeHtml(i === 0 && named ? personName(c) : c)}</td>`).join("")}${extra(r)}</tr>`).join("")
     || `<tr><td colspan="${t.columns.length}" class="muted">none</td></tr>`;
-  const html = `<div class="scroll-x"><table><thead><tr>${t.columns.map((c) => `<th>${escapeHtml(c)}</th>`).join("")}</tr></thead>
+  const head = t.columns.map((c) => `<th>${escapeHtml(c)}</th>`).join("") + (named && beside ? "<th></th>" : "");
+  const html = `<div class="scroll-x"><table><thead><tr>${head}</tr></thead>
     <tbody>${rows}</tbody></table></div>`;
   return `<h3>${escapeHtml(t.title)}</h3>` + folded(html, t.rows.length);
 }
@@ -151,15 +155,36 @@ async function showFitResult(id) {
   try { job = await get(`/api/fits/${id}`); } catch (e) { box.innerHTML = `<p class="error">${escapeHtml(e.message)}</p>`; return; }
   const s = job.summary || {};
   if (s.error) { box.innerHTML = `<p class="error">${escapeHtml(s.error)}</p>`; return; }
+  const family = ROBOT_FAMILY[job.analysis];
+  const robots = s.robots || [];
+  const beside = family && robots.length
+    ? (who) => `<button type="button" data-beside="${escapeHtml(who)}" title="their ${family} hunt replayed beside the robot this fit drives and the default ones">their hunt beside the fitted robot</button>`
+    : null;
   const flags = (s.flags || []).map((f) => `<tr><td>${escapeHtml(f.where)}</td><td>${escapeHtml(f.parameter)}</td><td>${escapeHtml(f.flag)}</td>
     <td class="wrap" style="text-align:left">${escapeHtml(f.reason)}</td></tr>`).join("");
   box.innerHTML = `<h2>What the ${escapeHtml(job.analysis)} fit found <span class="muted">job ${id.slice(0, 8)}, ${(job.finished_at || "").replace("T", " ").slice(0, 19)}</span>
       <button type="button" id="fit-result-close">Close</button></h2>
-    ${(s.tables || []).map(fitTable).join("")}
+    ${(s.tables || []).map((t) => fitTable(t, beside)).join("")}
     <h3>What the data cannot tell (${(s.flags || []).length} flags)</h3>
     ${folded(`<div class="scroll-x"><table><thead><tr><th>where</th><th>parameter</th><th>flag</th><th>why</th></tr></thead>
       <tbody>${flags || `<tr><td colspan="4" class="muted">no flag</td></tr>`}</tbody></table></div>`, (s.flags || []).length)}
     ${(s.notes || []).map((n) => `<p class="muted">${escapeHtml(n)}</p>`).join("")}`;
   $("fit-result-close").onclick = () => { box.innerHTML = ""; };
+  for (const b of box.querySelectorAll("button[data-beside]")) b.onclick = () => besideFitted(job, robots, family, b.dataset.beside);
   box.scrollIntoView({ behavior: "smooth", block: "start" });
+}
+
+// A participant's own hunt (their world, seed and start) replayed in /watch beside the robots this fit's
+// parameters drive and the same strategies with their defaults (and frontier, the usual yardstick).
+async function besideFitted(job, robots, family, who) {
+  const errorBox = $("fit-error");
+  let results;
+  try { results = await get(`/api/studies/${encodeURIComponent(job.study_id)}/results`); }
+  catch (e) { errorBox.textContent = e.message; return; }
+  const theirs = results.hunts.filter((h) => h.participant_id === who && h.condition === family);
+  const hunt = theirs.find((h) => !["stopped", "crashed"].includes(h.end_reason)) || theirs[0];
+  if (!hunt) { errorBox.textContent = `${personName(who)} has no ${family} hunt to replay`; return; }
+  const defaults = [...new Set(robots.map((r) => r.strategy)), "frontier"].map((name) => ({ name }));
+  replayRun({ replay_session: hunt.session_id, replay_episode: hunt.episode,
+    strategies: [...robots.map((r) => ({ name: r.strategy, params_fit: `${job.id}/${r.file}` })), ...defaults] }, errorBox);
 }

@@ -208,3 +208,43 @@ def test_a_fit_run_from_the_results_page_shows_its_progress_and_findings_and_giv
         assert not errors, errors
     finally:
         context.close()
+
+
+def test_a_participants_fitted_robot_starts_beside_their_hunt_in_one_click(browser, app_server, shots):
+    built = build_study(app_server.app.state.store, n=4)
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    try:
+        page.goto(app_server.url + "/admin")
+        page.fill("#token", ADMIN_TOKEN)
+        page.click("button[type=submit]")
+        page.click(f"#studies button[data-results='{built.study}']")
+        page.wait_for_selector("#fit-form")
+        page.check("#fits input[value=some]")
+        page.select_option("#fit-people", [built.participants[2]])
+        page.select_option("#fit-analysis", "fog")
+        page.click("#fit-form button[type=submit]")
+        page.wait_for_function(
+            "document.querySelector('#fit-jobs tbody tr td.state')?.innerText.startsWith('done')",
+            timeout=120_000,
+        )
+        page.click("#fit-jobs tbody tr:first-child button[data-act=show]")
+        page.click(f"#fit-result button[data-beside='{built.participants[2]}']")
+        page.wait_for_url("**/watch?run=*", timeout=30_000)
+        page.wait_for_function("document.querySelectorAll('#metrics tbody tr').length === 6", timeout=60_000)
+        lanes = page.eval_on_selector_all(
+            "#metrics tbody tr td:first-child", "els => els.map(e => e.innerText)"
+        )
+        assert lanes[0] == "keyboard (replay)"  # their own hunt: the keys they pressed, replayed
+        assert lanes[1].startswith("adaptive-switch (fitted to PROLIFIC-RESULTS-002")
+        assert lanes[2].startswith("forward-explore (fitted to PROLIFIC-RESULTS-002")
+        assert lanes[3:] == ["adaptive-switch", "forward-explore", "frontier"]
+        page.click("[data-speed='max']")
+        page.wait_for_function(
+            "document.querySelector('#state').innerText.startsWith('finished')", timeout=120_000
+        )
+        page.screenshot(path=str(shots / "fitted-robot-beside-their-hunt.png"))
+        assert not errors, errors
+    finally:
+        page.close()

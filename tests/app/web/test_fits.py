@@ -154,3 +154,67 @@ def test_a_kill_9_mid_fit_leaves_the_job_interrupted_and_its_resume_gives_the_cl
     assert main(["fit", "fog", f"study:{built.study}", "--database-url", url, "--out", str(out)]) == 0
     assert params == out.read_bytes()
     assert os.path.exists(out.with_name("fit.report.json"))
+
+
+def test_a_participants_fitted_robot_runs_beside_their_own_hunt(client, admin_headers):
+    def get(path):
+        return client.get(path, headers=admin_headers)
+
+    study = build_study(client.app.state.store, n=4)  # with 2, no money hunt has a decision to fit
+
+    me = study.participants[1]
+    fog = client.post(
+        f"/api/studies/{study.study}/fits",
+        headers=admin_headers,
+        json={"analysis": "fog", "participants": [me]},
+    ).json()["id"]
+    money = client.post(
+        f"/api/studies/{study.study}/fits", headers=admin_headers, json={"analysis": "money"}
+    ).json()["id"]
+    for job in (poll(get, fog, ("done", "failed")), poll(get, money, ("done", "failed"))):
+        assert job["state"] == "done", job["error"]
+    hunt = next(
+        h
+        for h in get(f"/api/studies/{study.study}/results").json()["hunts"]
+        if h["participant_id"] == me and h["condition"] == "fog"
+    )
+    body = {
+        "replay_session": hunt["session_id"],
+        "replay_episode": hunt["episode"],
+        "strategies": [
+            {"name": "adaptive-switch", "params_fit": f"{fog}/fit.json"},
+            {"name": "forward-explore", "params_fit": f"{fog}/fit.forward-explore.json"},
+            {"name": "adaptive-switch"},
+        ],
+    }
+    r = client.post("/api/runs", headers=admin_headers, json=body)
+    assert r.status_code == 201, r.text
+    run = r.json()
+    labels = [lane["label"] for lane in run["lanes"]]
+    assert labels[1:] == [
+        f"adaptive-switch (fitted to PROLIFIC-RESULTS-001, job {fog[:8]})",
+        f"forward-explore (fitted to PROLIFIC-RESULTS-001, job {fog[:8]})",
+        "adaptive-switch",
+    ]
+    assert (
+        run["lanes"][0]["strategy"] == "replay" and run["seed_text"] == hunt["seed"]
+    )  # their world and seed
+    client.delete(f"/api/runs/{run['run_id']}", headers=admin_headers)
+
+    def refused(lane, headers=admin_headers):
+        return client.post("/api/runs", headers=headers, json={"scenario": "lab-1", "strategies": [lane]})
+
+    r = refused({"name": "adaptive-switch", "params_fit": f"{fog}/fit.json"}, headers={})
+    assert r.status_code == 401 and "experimenter token" in r.json()["detail"]
+    r = refused({"name": "frontier", "params_fit": f"{fog}/fit.json"})
+    assert r.status_code == 422 and "for 'adaptive-switch', not 'frontier'" in r.json()["detail"]
+    r = refused({"name": "softmax-money", "params_fit": f"{money}/fit.json"})  # too few decisions to fit
+    assert r.status_code == 422 and "holds no parameters" in r.json()["detail"]
+    r = refused({"name": "adaptive-switch", "params_fit": f"{fog}/nope.json"})
+    assert r.status_code == 404 and r.json()["detail"]["known"] == [
+        "fit.forward-explore.json",
+        "fit.json",
+        "fit.report.json",
+    ]
+    assert refused({"name": "adaptive-switch", "params_fit": f"{'0' * 32}/fit.json"}).status_code == 404
+    assert refused({"name": "adaptive-switch", "params_fit": "../../etc/passwd"}).status_code == 422
