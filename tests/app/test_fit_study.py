@@ -187,3 +187,42 @@ def test_a_participant_session_is_labelled_too(played, tmp_path, capsys):
     (skipped,) = doc["skipped"]["episodes"]
     assert (skipped["participant"], skipped["session"], skipped["episode"]) == (p1.id, session.id, 0)
     assert skipped["source"] == f"study {STUDY}: participant {p1.id}, group {p1.group}, episode 0 (fog)"
+
+
+def test_every_fit_as_a_job_of_the_server_gives_the_clis_json(played, tmp_path, capsys):
+    """The scripted participants' study fitted from the web app's fit jobs, each analysis with its
+    defaults: each job's fit.json is the CLI's, byte for byte (fog's report differs only in its fit_s)."""
+    import time
+
+    import httpx
+
+    from testkit.server import LiveServer
+
+    data, _ = played
+    server = LiveServer(Settings(data_dir=data, admin_token=TOKEN, hunt_workers=0)).start()
+    headers = {"Authorization": f"Bearer {TOKEN}"}
+    try:
+        with httpx.Client(base_url=server.url, headers=headers, timeout=30) as c:
+            jobs = {}
+            for analysis in ("passive", "money", "lag", "fog"):
+                r = c.post(f"/api/studies/{STUDY}/fits", json={"analysis": analysis})
+                assert r.status_code == 202, r.text
+                jobs[analysis] = r.json()["id"]
+            deadline = time.monotonic() + 300
+            while any(
+                c.get(f"/api/fits/{j}").json()["state"] in ("queued", "running") for j in jobs.values()
+            ):
+                assert time.monotonic() < deadline
+                time.sleep(0.2)
+            got = {}
+            for analysis, job_id in jobs.items():
+                job = c.get(f"/api/fits/{job_id}").json()
+                assert job["state"] == "done", (analysis, job["error"])
+                assert job["summary"]["tables"], analysis
+                got[analysis] = c.get(f"/api/fits/{job_id}/files/fit.json").content
+    finally:
+        server.stop()
+    for analysis, content in got.items():
+        out = tmp_path / analysis / "fit.json"
+        fit(capsys, analysis, f"study:{STUDY}", out, "--data-dir", data)
+        assert content == out.read_bytes(), analysis
