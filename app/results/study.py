@@ -20,6 +20,7 @@ and its steps are read from the store once; a running hunt is read again each ti
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import statistics
@@ -115,6 +116,17 @@ class StudyResults:
             "passive": self.passive,
             "hunts": self.hunts,
         }
+
+    def fingerprint(self) -> str:
+        """What every plot is drawn from, hashed: equal fingerprints draw equal plots (a plot's image is kept
+        until its study's results change). A path is summed up by its length and last point: it only grows."""
+        drawn = {
+            **self.as_dict(),
+            "rts": sorted((list(k), v) for k, v in self.rts.items()),
+            "paths": [(len(p), p[-1] if p else None) for p in self.hunt_paths],
+        }
+        text = json.dumps(drawn, sort_keys=True, default=str, separators=(",", ":"))
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def condition_family(condition: Mapping[str, Any]) -> str:

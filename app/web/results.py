@@ -10,13 +10,15 @@
 |  | each with its participant, session and episode (the page's image map: a click replays it) |
 
 The results are read again at most every `FRESH_S` seconds per study (a page asks for the table and its
-plots at once); a hunt that has ended is summarised once (`app.results.study.ResultsCache`).
+plots at once); a hunt that has ended is summarised once (`app.results.study.ResultsCache`); a plot is drawn
+again only when what it shows has changed (`StudyResultsCache.image`).
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from collections import OrderedDict
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, HTTPException
@@ -34,6 +36,7 @@ from app.web.errors import ERROR_RESPONSES
 
 router = APIRouter(prefix="/api/studies", responses=ERROR_RESPONSES)
 FRESH_S = 3.0
+MAX_IMAGES = 64  # plots kept (a study has 4-7; each a few hundred kB)
 PLOTS = ("accuracy", "rt", "hunts")
 
 
@@ -50,13 +53,38 @@ class CsvResponse(Response):
 
 
 class StudyResultsCache:
-    """The app's `ResultsCache` and each study's latest results with the time they were read."""
+    """The app's `ResultsCache`, each study's latest results with the time they were read, and the plots
+    drawn from them: an image is drawn again only when its study's results have changed
+    (`StudyResults.fingerprint`), so a page opened on a study nobody added to since is answered at once."""
 
-    def __init__(self) -> None:
+    def __init__(self, max_images: int = MAX_IMAGES) -> None:
         self.hunts = ResultsCache()
         self._lock = threading.Lock()
         self._reading: dict[str, threading.Lock] = {}  # one read of a study at a time: the others wait for it
         self._recent: dict[str, tuple[float, StudyResults]] = {}
+        self._fingerprints: dict[int, str] = {}  # id(results) -> its fingerprint, for the latest results
+        self._images: OrderedDict[tuple[str, str, str], tuple[str, bytes]] = OrderedDict()
+        self.max_images = max_images
+
+    def image(self, study_id: str, results: StudyResults, plot: str, fmt: str, draw) -> bytes:
+        """The plot's image for these results: the one drawn before when they have not changed."""
+        with self._lock:
+            fingerprint = self._fingerprints.get(id(results))
+        if fingerprint is None:
+            fingerprint = results.fingerprint()
+        key = (study_id, plot, fmt)
+        with self._lock:
+            kept = self._images.get(key)
+            if kept is not None and kept[0] == fingerprint:
+                self._images.move_to_end(key)
+                return kept[1]
+        image = draw()
+        with self._lock:
+            self._images[key] = (fingerprint, image)
+            self._images.move_to_end(key)
+            while len(self._images) > self.max_images:
+                self._images.popitem(last=False)
+        return image
 
     def results(self, store: Store, study_id: str) -> StudyResults:
         from app.store import UnknownStudy
@@ -72,8 +100,13 @@ class StudyResultsCache:
                 results = study_results(store, study_id, self.hunts)
             except UnknownStudy:
                 raise HTTPException(404, f"no study {study_id!r}") from None
+            fingerprint = results.fingerprint()
             with self._lock:
+                before = self._recent.get(study_id)
+                if before is not None:
+                    self._fingerprints.pop(id(before[1]), None)
                 self._recent[study_id] = (time.monotonic(), results)
+                self._fingerprints[id(results)] = fingerprint
             return results
 
 
@@ -155,9 +188,12 @@ def _image(
     found = cache.results(store, study_id)
     _known(found, plot)
     if plot.startswith("trajectories-"):
-        return plots.trajectories(found, plot.removeprefix("trajectories-"), _maps(found), fmt).image
+        condition = plot.removeprefix("trajectories-")
+        return cache.image(
+            study_id, found, plot, fmt, lambda: plots.trajectories(found, condition, _maps(found), fmt).image
+        )
     draw = {"accuracy": plots.accuracy, "rt": plots.rt, "hunts": plots.hunts}[plot]
-    return draw(found, fmt)
+    return cache.image(study_id, found, plot, fmt, lambda: draw(found, fmt))
 
 
 @router.get(

@@ -63,3 +63,32 @@ def test_the_results_and_every_plot_they_name(client, study, admin_headers):
 def test_unknown_studies_and_plots_are_404_naming_them(client, study, admin_headers, path, needle):
     r = client.get("/api/studies/" + path.format(study=study.study), headers=admin_headers)
     assert r.status_code == 404 and needle in r.text, r.text
+
+
+def test_a_plot_is_drawn_again_only_when_its_study_has_changed(client, study, admin_headers, monkeypatch):
+    from app.results import plots
+    from app.store import PassiveTrialRecord
+    from app.web import results
+
+    monkeypatch.setattr(results, "FRESH_S", 0.0)  # the results read again at every request
+    drawn: list[str] = []
+    original = plots.accuracy
+
+    def counting(found, fmt):
+        drawn.append(fmt)
+        return original(found, fmt)
+
+    monkeypatch.setattr(plots, "accuracy", counting)
+    url = f"/api/studies/{study.study}/results/accuracy"
+    first = client.get(url + ".png", headers=admin_headers).content
+    assert client.get(url + ".png", headers=admin_headers).content == first
+    client.get(url + ".svg", headers=admin_headers)
+    assert drawn == ["png", "svg"]  # each format once: nothing changed between the requests
+    trial = PassiveTrialRecord(
+        id="late-one", phase="test", block=1, trial=9, left_cues=(1, 1), right_cues=(0, 0),
+        correct_side="left", response="right", rt_ms=777.0, deadline_ms=500.0, timed_out=False,
+        feedback=False,
+    )  # fmt: skip
+    client.app.state.store.add_passive_trial(study.sessions[0], trial)  # a participant answered one more
+    assert client.get(url + ".png", headers=admin_headers).content != first
+    assert drawn == ["png", "svg", "png"]
