@@ -11,7 +11,9 @@ process):
 - `GET /api/studies/{id}/results`: cold (a fresh app: every hunt's steps read once) and warm (ended hunts
   summarised already; the counts and passive trials read again), medians over repeats;
 - each plot's PNG (warm), and all of them;
-- Chromium: /admin, click the study's Results, until every plot image has loaded (median over repeats).
+- Chromium: /admin, click the study's Results, until every plot image has loaded (median over repeats):
+  in a fresh app, and in the app whose results and plots were just read (the plots are kept until the
+  study's results change: this is a second look at a study nobody added to).
 """
 
 from __future__ import annotations
