@@ -239,6 +239,17 @@ async function refreshLive() {
 }
 
 // ------------------------------------------------------------------------------------------ wiring
+// Nothing of viser's own interface over the worlds (its control panel, which shows the relay's address, Save
+// Canvas, Dev Settings, notifications such as "Software WebGL rendering detected"): only its canvases, which
+// take the mouse (orbit, zoom) and draw the lanes' names. The controls are this page's, beside the view.
+$("viewer").addEventListener("load", () => {
+  try {
+    const doc = $("viewer").contentDocument;
+    const style = doc.createElement("style");
+    style.textContent = "body * { visibility: hidden !important; } canvas { visibility: visible !important; }";
+    doc.head.append(style);
+  } catch (e) { /* same origin: never happens */ }
+});
 $("start-form").addEventListener("submit", (e) => { e.preventDefault(); start(); });
 $("scenario").addEventListener("change", () => { $("scenario").dataset.touched = "1"; });
 $("replay").addEventListener("click", () => {

@@ -5,8 +5,6 @@ from __future__ import annotations
 import re
 import time
 
-from playwright.sync_api import TimeoutError as PlaywrightTimeout
-
 from tests.e2e.constants import ADMIN_TOKEN
 
 
@@ -18,14 +16,13 @@ def t_of(page) -> float:
     return float(cell(page, 0, 1))
 
 
-def close_software_rendering_notice(page, frame) -> None:
-    notice = frame.get_by_text("Software WebGL rendering detected")  # viser's notice: true here, not news
-    if notice.count():
-        try:  # only for a clearer screenshot: a notice that cannot be closed is no failure
-            frame.locator(".mantine-Notification-closeButton, [aria-label='Close']").first.click(timeout=2000)
-            page.wait_for_timeout(800)
-        except PlaywrightTimeout:
-            pass
+def no_viser_interface(frame) -> None:
+    """Only viser's canvases show: not its panel (the relay's address, Save Canvas, Dev Settings) nor its
+    notices ("Software WebGL rendering detected" is true here, and no news to an observer)."""
+    for text in ("Save Canvas", "Dev Settings", "Software WebGL rendering detected"):
+        shown = frame.get_by_text(text)
+        assert all(not shown.nth(i).is_visible() for i in range(shown.count())), text
+    assert frame.locator("canvas").first.is_visible()
 
 
 def test_watch_three_strategies_pause_step_and_screenshot(browser, app_server, shots):
@@ -69,7 +66,7 @@ def test_watch_three_strategies_pause_step_and_screenshot(browser, app_server, s
     frame = page.frame_locator("#viewer")
     frame.locator("canvas").first.wait_for(timeout=90_000)
     page.wait_for_timeout(6000)
-    close_software_rendering_notice(page, frame)
+    no_viser_interface(frame)
     page.screenshot(path=str(shots / "watch.png"))
     assert not errors, errors
 
@@ -153,7 +150,7 @@ def test_watch_eight_strategies_as_a_newcomer_sees_them(browser, app_server, sho
     frame = page.frame_locator("#viewer")
     frame.locator("canvas").first.wait_for(timeout=90_000)
     page.wait_for_timeout(6000)
-    close_software_rendering_notice(page, frame)
+    no_viser_interface(frame)
     page.screenshot(path=str(shots / "watch-8.png"))
 
     # the status socket drops (a busy machine, a proxy) and the new one hears nothing back yet: Stop, which
@@ -171,3 +168,21 @@ def test_watch_eight_strategies_as_a_newcomer_sees_them(browser, app_server, sho
     assert page.request.get(f"{app_server.url}/api/runs/{run_id}").status == 404  # stopped for real
     assert not errors, errors
     assert not missing, missing  # /favicon.ico among them before
+
+
+def test_watch_at_800x600_shows_the_worlds_and_none_of_viser_s_interface(browser, app_server, shots):
+    page = browser.new_page(viewport={"width": 800, "height": 600})
+    try:
+        page.goto(app_server.url + "/watch")
+        page.wait_for_selector("#s-adaptive-switch")
+        page.select_option("#scenario", "lab-1")
+        page.click("#start")
+        page.wait_for_function("document.querySelectorAll('#metrics tbody tr').length === 3", timeout=90_000)
+        frame = page.frame_locator("#viewer")
+        frame.locator("canvas").first.wait_for(timeout=90_000)
+        page.wait_for_timeout(4000)  # viser's notices come a moment after its canvas
+        no_viser_interface(frame)
+        page.screenshot(path=str(shots / "watch-800x600.png"))
+        page.click("#stop")
+    finally:
+        page.close()
