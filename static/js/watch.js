@@ -5,7 +5,7 @@
 // Each lane's colour comes with its status (app.live.scene.LANE_COLOURS): the table, the plot and the 3D
 // view use the same one.
 const $ = (id) => document.getElementById(id);
-const view = { run: null, socket: null, series: [], lanes: [], catalog: null, closedByUs: false, stopped: false, mayStop: false };
+const view = { run: null, socket: null, series: [], lanes: [], catalog: null, closedByUs: false, stopped: false, mayStop: false, formFor: null };
 
 function wsUrl(path) {
   return (location.protocol === "https:" ? "wss://" : "ws://") + location.host + path;
@@ -166,7 +166,22 @@ function enable(on) {
   $("stop").disabled = view.stopped || !(on || view.mayStop);
 }
 
+// The form says what the run shown is (a run joined from the list, a link, a replay): its world, condition,
+// seed and strategies, once per run, so Start from there repeats it (the fields are the user's after that).
+function followForm(s) {
+  if ([...$("scenario").options].some((o) => o.value === s.scenario)) $("scenario").value = s.scenario;
+  $("condition").value = s.condition;
+  $("seed").value = s.seed_text;
+  const names = new Set(s.lanes.map((l) => l.strategy).filter((n) => n !== "replay"));
+  for (const box of $("strategies").querySelectorAll("input[type=checkbox]")) {
+    box.checked = names.has(box.value);
+    const f = $("p-" + box.value);
+    if (f) f.hidden = !box.checked;
+  }
+}
+
 function onStatus(s) {
+  if (view.formFor !== view.run) { view.formFor = view.run; followForm(s); }
   $("state").textContent = s.state + (s.state === "running" ? " · " + s.speed : "");
   $("run-label").textContent = `${s.scenario} · ${s.condition} · t = ${fmt(s.t_s, 1)} / ${fmt(s.horizon_s, 0)} s`;
   // whole and selectable in one click; rewritten only when it changes, so a selection survives the updates

@@ -186,3 +186,35 @@ def test_watch_at_800x600_shows_the_worlds_and_none_of_viser_s_interface(browser
         page.click("#stop")
     finally:
         page.close()
+
+
+def test_the_form_follows_a_joined_run(browser, app_server):
+    import httpx
+
+    body = {
+        "scenario": "lab-2",
+        "condition": "fog+money",
+        "seed": 2**100 + 7,
+        "strategies": [{"name": "random-walk"}, {"name": "prm-explore"}],
+    }
+    run = httpx.post(app_server.url + "/api/runs", json=body, timeout=60).json()
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    try:
+        page.goto(f"{app_server.url}/watch?run={run['run_id']}")
+        page.wait_for_function(f"document.querySelector('#seed').value === '{2**100 + 7}'", timeout=60_000)
+        assert page.input_value("#scenario") == "lab-2"
+        assert page.input_value("#condition") == run["condition"]
+        checked = page.eval_on_selector_all(
+            "#strategies input[type=checkbox]", "els => els.filter(e => e.checked).map(e => e.value)"
+        )
+        assert sorted(checked) == [
+            "prm-explore",
+            "random-walk",
+        ]  # N picked = N lanes (no default left ticked)
+    finally:
+        page.close()
+        httpx.delete(
+            f"{app_server.url}/api/runs/{run['run_id']}",
+            headers={"X-Run-Token": run["control_token"]},
+            timeout=30,
+        )
