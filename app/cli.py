@@ -19,7 +19,7 @@ from typing import NoReturn
 
 import sim
 
-COMMANDS = ("run", "scenario", "passive", "bench", "serve", "import_cmd", "export_cmd", "fit")
+COMMANDS = ("run", "scenario", "passive", "bench", "serve", "import_cmd", "export_cmd", "fit", "compare")
 
 
 class _Parser(argparse.ArgumentParser):

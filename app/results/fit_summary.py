@@ -51,7 +51,7 @@ def fit_summary(analysis: str, files: Mapping[str, str]) -> dict[str, Any]:
     main = docs.get(OUT_NAME)
     if main is None:
         raise ValueError(f"the fit wrote no {OUT_NAME} (it wrote: {', '.join(files) or 'nothing'})")
-    summarise = {"money": _money, "lag": _lag, "fog": _fog, "passive": _passive}[analysis]
+    summarise = {"money": _money, "lag": _lag, "fog": _fog, "passive": _passive, "robots": _robots}[analysis]
     out = summarise(main, docs)
     out["analysis"] = analysis
     out["files"] = sorted(files)
@@ -64,7 +64,13 @@ def fit_summary(analysis: str, files: Mapping[str, str]) -> dict[str, Any]:
     skipped = (main.get("skipped") if isinstance(main.get("skipped"), dict) else None) or (
         docs.get("fit.report.json", {}).get("skipped")
     )
-    if skipped and skipped.get("n_skipped"):
+    if skipped and analysis == "robots":
+        reasons = "; ".join(f"{n} {why}" for why, n in skipped.get("by_reason", {}).items())
+        if reasons:
+            out["notes"].append(
+                f"{skipped['n_hunts'] - skipped['n_used']} of {skipped['n_hunts']} hunts left out: {reasons}"
+            )
+    elif skipped and skipped.get("n_skipped"):
         reasons = "; ".join(f"{n} {why}" for why, n in skipped.get("by_reason", {}).items())
         out["notes"].append(f"{skipped['n_skipped']} of {skipped['n_episodes']} hunts skipped: {reasons}")
     return out
@@ -243,3 +249,46 @@ def _passive(doc: Mapping[str, Any], docs) -> dict[str, Any]:
         )  # fmt: skip
         notes.append(rt.get("assumption", ""))
     return {"tables": tables, "flags": flags, "notes": [n for n in notes if n]}
+
+
+# ------------------------------------------------------------------------------------------ robots
+ROBOT_METRICS = (("N_v", "N_v"), ("correct", "correct"), ("D_m", "D [m]"), ("J", "J"), ("B_bits", "B [bit]"),
+                 ("eta_v", "η_v [1/m]"), ("contact_s", "contact [s]"))  # fmt: skip
+
+
+def _robots(doc: Mapping[str, Any], docs) -> dict[str, Any]:
+    strategies = list(doc.get("strategies", []))
+    pooled = []
+    for family, f in doc.get("families", {}).items():
+        pooled.append(
+            [family, "participants", f.get("n_hunts"), *(f["person"].get(m) for m, _ in ROBOT_METRICS)]
+        )
+        for s in strategies:
+            pooled.append([family, s, f.get("n_hunts"), *(f["robots"][s].get(m) for m, _ in ROBOT_METRICS)])
+
+    def paired_cells(h: Mapping[str, Any]) -> list[Any]:
+        return [
+            v
+            for m in ("N_v", "correct")
+            for v in (h["person"].get(m), *(h["robots"][s].get(m) for s in strategies))
+        ]
+
+    per = [
+        [h.get("participant"), h.get("group"), h.get("family"), h.get("episode"), *paired_cells(h)]
+        for h in doc.get("hunts", [])
+    ]
+    paired = [f"{m} {who}" for m in ("N_v", "correct") for who in ("theirs", *strategies)]
+    return {
+        "tables": [
+            table("per condition: the participants and each robot on the same worlds (means)",
+                  ("condition", "who", "hunts", *(label for _, label in ROBOT_METRICS)), pooled),
+            table("per participant's hunt: theirs beside each robot's on that world",
+                  ("participant", "group", "condition", "episode", *paired), per),
+        ],
+        "flags": [],
+        "notes": [
+            "each robot ran with its default parameters on each hunt's world as it was: the logged scenario, "
+            "condition, seed and the participant's start pose; η over paths under 2 m is left out of the "
+            "means"
+        ],
+    }  # fmt: skip

@@ -57,8 +57,9 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child between 
 
 
 def fit_command(job: FitJob, out: Path, progress: Path) -> list[str]:
-    """The child's argv: the CLI's `fit`, as a researcher would type it."""
-    argv = [sys.executable, "-m", "app.cli", "fit", job.analysis, f"study:{job.study_id}"]
+    """The child's argv: the CLI's `fit` (for `robots`, its `compare`), as a researcher would type it."""
+    command = ["compare"] if job.analysis == "robots" else ["fit", job.analysis]
+    argv = [sys.executable, "-m", "app.cli", *command, f"study:{job.study_id}"]
     argv += ["--out", str(out), "--progress", str(progress)]
     if job.participants is not None:
         argv += ["--participants", ",".join(job.participants)]

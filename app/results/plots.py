@@ -5,7 +5,8 @@
 | `accuracy` | passive accuracy (95 % Wilson interval) and timed-out share per group × phase × deadline |
 | `rt` | passive response-time distributions (box, and every RT) per group × phase × deadline |
 | `hunts` | per condition, one mark per participant (their mean over its hunts) of N_v, correct, D, J, B, |
-|  | η_v, η_B, η_J, contact (the CSV: one hunt a row) |
+|  | η_v, η_B, η_J, contact, and in black each robot's mean on those hunts' worlds (the latest `robots` |
+|  | job, `treasurehunt compare`) (the CSV: one hunt a row, then a row per robot run, group `robot: …`) |
 | `trajectories-<condition>` | every participant's paths in that condition over the world's map, small |
 |  | multiples, with the panels' pixel boxes (`TrajectoryFigure.areas`: a click replays; CSV: a pose a row) |
 
@@ -45,6 +46,7 @@ HUNT_PANELS = (
     ("eta_J", "η_J [bit]"),
     ("contact_s", "contact [s]"),
 )
+ROBOT_MARKERS = ("D", "s", "^", "v", "P", "X")  # a robot's mean beside the participants' marks
 PANEL_IN = 1.7  # a trajectory panel's size [inch]
 TITLE_IN = 0.4  # the trajectory figure's title band [inch]
 PANEL_COLUMNS = 8
@@ -155,6 +157,7 @@ def hunts(results: StudyResults, fmt: Format = "png") -> bytes:
                 0.5, 0.5, why, transform=ax.transAxes, ha="center", va="center", fontsize=8, color="#656d76"
             )
             ax.set_yticks([])
+        _robot_marks(ax, results, conditions, metric)
         ax.set_xticks(range(len(conditions)), conditions, fontsize=8)
         ax.set_xlim(-0.6, len(conditions) - 0.4)
         ax.set_title(title, fontsize=9)
@@ -163,9 +166,32 @@ def hunts(results: StudyResults, fmt: Format = "png") -> bytes:
         Line2D([], [], ls="", marker="o", color=GROUP_COLOURS[i % len(GROUP_COLOURS)], label=g)
         for i, g in enumerate(groups)
     ]
-    fig.legend(handles=handles, loc="outside upper right", fontsize=7, title="group", title_fontsize=7)
-    fig.suptitle("hunts: one mark per participant (their mean over the condition's hunts)", fontsize=10)
+    robots = results.robots
+    if robots:
+        handles += [
+            Line2D([], [], ls="", marker=ROBOT_MARKERS[i % len(ROBOT_MARKERS)], color="#1f2328", label=name)
+            for i, name in enumerate(robots["strategies"])
+        ]
+    legend = "group · robot" if robots else "group"
+    fig.legend(handles=handles, loc="outside upper right", fontsize=7, title=legend, title_fontsize=7)
+    title = "hunts: one mark per participant (their mean over the condition's hunts)"
+    if robots:
+        title += f"; robots (black): means on the same {robots['n_hunts']} worlds"
+    fig.suptitle(title, fontsize=10)
     return _bytes(fig, fmt)
+
+
+def _robot_marks(ax: Any, results: StudyResults, conditions: list[str], metric: str) -> None:
+    """Each robot's mean on the participants' own worlds (the latest `robots` job), right of the marks."""
+    robots = results.robots
+    if not robots:
+        return
+    for i, name in enumerate(robots["strategies"]):
+        for family, f in robots["families"].items():
+            value = f["robots"].get(name, {}).get(metric)
+            if family in conditions and value is not None:
+                x = conditions.index(family) + 0.3 + 0.07 * i
+                ax.scatter([x], [value], s=22, marker=ROBOT_MARKERS[i % len(ROBOT_MARKERS)], color="#1f2328")
 
 
 @dataclass(frozen=True)
@@ -303,8 +329,15 @@ def plot_csv(results: StudyResults, plot: str) -> bytes:
             ("group", "phase", "deadline_ms", "rt_ms"),
             [(*key, value) for key, values in sorted(results.rts.items()) for value in values],
         )
-    if plot == "hunts":
-        return csv_bytes(HUNT_COLUMNS, results.hunts)
+    if plot == "hunts":  # the participants' hunts, then each robot's run on each of those worlds
+        robot_rows = [
+            {"group": f"robot: {name}", "session_id": h["session"], "episode": h["episode"],
+             "condition": h["family"], "condition_name": h["condition"], "scenario_id": h["scenario_id"],
+             "seed": h["seed"], **metrics}
+            for h in (results.robots or {}).get("hunts", [])
+            for name, metrics in h["robots"].items()
+        ]  # fmt: skip
+        return csv_bytes(HUNT_COLUMNS, [*results.hunts, *robot_rows])
     if plot.startswith("trajectories-"):
         condition = plot.removeprefix("trajectories-")
         rows = [

@@ -108,6 +108,8 @@ class StudyResults:
     rts: dict[tuple[str, str, str], list[float]]  # (group, phase, deadline) -> response times [ms]
     hunts: list[dict[str, Any]]  # `HUNT_COLUMNS`
     hunt_paths: list[tuple[tuple[float, float], ...]] = field(default_factory=list)  # one per hunt, in order
+    # the latest `treasurehunt compare` of the study (a `robots` job): robots on the hunts' worlds, or None
+    robots: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -115,6 +117,7 @@ class StudyResults:
             "people": self.people,
             "passive": self.passive,
             "hunts": self.hunts,
+            "robots": None if self.robots is None else {k: v for k, v in self.robots.items() if k != "hunts"},
         }
 
     def fingerprint(self) -> str:
@@ -246,7 +249,33 @@ def study_results(store: Store, study_id: str, cache: ResultsCache | None = None
         "hunts": len(hunts),
         "passive_trials": sum(c[0] for c in cells.values()),
     }
-    return StudyResults(study.id, study.name, summary, passive, rts, hunts, hunt_paths=paths)
+    return StudyResults(
+        study.id,
+        study.name,
+        summary,
+        passive,
+        rts,
+        hunts,
+        hunt_paths=paths,
+        robots=latest_robots(store, study.id),
+    )
+
+
+def latest_robots(store: Store, study_id: str) -> dict[str, Any] | None:
+    """The robots of the study's latest done `robots` job (app.commands.compare's document): which job, when,
+    the strategies, their means per condition family and each hunt's metrics; None without such a job."""
+    job = store.latest_done_fit_job(study_id, "robots")
+    if job is None or not job.files or "fit.json" not in job.files:
+        return None
+    doc = json.loads(job.files["fit.json"])
+    return {
+        "job": job.id,
+        "finished_at": job.finished_at.isoformat() if job.finished_at else None,
+        "strategies": doc.get("strategies", []),
+        "n_hunts": len(doc.get("hunts", [])),
+        "families": doc.get("families", {}),
+        "hunts": doc.get("hunts", []),
+    }
 
 
 def _hunts(

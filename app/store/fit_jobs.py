@@ -120,6 +120,20 @@ class FitJobs(StoreBase):
             )
             return [_job(r) for r in s.scalars(stmt)]
 
+    def latest_done_fit_job(self, study_id: str, analysis: str) -> FitJob | None:
+        """The study's most recently finished `done` job of `analysis`, or None."""
+        with self._tx() as s:
+            stmt = (
+                select(FitJobRow)
+                .where(
+                    FitJobRow.study_id == study_id, FitJobRow.analysis == analysis, FitJobRow.state == "done"
+                )
+                .order_by(FitJobRow.finished_at.desc(), FitJobRow.id)
+                .limit(1)
+            )
+            row = s.scalars(stmt).first()
+            return None if row is None else _job(row)
+
     def claim_fit_job(self, runner: str) -> FitJob | None:
         """The oldest queued job, now `running` under `runner`; None when none is queued (or another process
         claimed it first)."""

@@ -63,7 +63,7 @@ DECISION_KINDS = ("observe", "classify")
 EVENT_KINDS = ("device", "fullscreen", "attention", "debrief", "reentry")
 SIDES = passive_log.SIDES
 # fit_jobs: the analyses a job runs (`treasurehunt fit ANALYSIS`) and a job's states (app.store.fit_jobs)
-FIT_ANALYSES = ("passive", "money", "lag", "fog")
+FIT_ANALYSES = ("passive", "money", "lag", "fog", "robots")  # robots: `treasurehunt compare`, not a fit
 FIT_JOB_STATES = ("queued", "running", "done", "failed", "cancelled", "interrupted")
 
 # Named constraints, so that a later migration can drop or alter them on every backend.

@@ -39,7 +39,7 @@ class JsonFileResponse(Response):
 
 class FitIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    analysis: Literal["passive", "money", "lag", "fog"]
+    analysis: Literal["passive", "money", "lag", "fog", "robots"]  # robots: `treasurehunt compare`
     participants: list[str] | None = Field(None, min_length=1, max_length=10_000)
     include_pilot: bool = False
 

@@ -129,7 +129,8 @@ class StudyRef(BaseModel):
 
 class StudyResultsOut(BaseModel):
     """app.results.study.StudyResults: `people` (the counts), `passive` (a row per group × phase ×
-    deadline: `PASSIVE_COLUMNS`), `hunts` (a row per hunt: `HUNT_COLUMNS`), `plots` (their names)."""
+    deadline: `PASSIVE_COLUMNS`), `hunts` (a row per hunt: `HUNT_COLUMNS`), `plots` (their names), `robots`
+    (the latest `robots` job: its id, time, strategies and their means per condition family; or null)."""
 
     model_config = ConfigDict(extra="allow")
     study: StudyRef
@@ -137,6 +138,7 @@ class StudyResultsOut(BaseModel):
     passive: list[dict[str, Any]]
     hunts: list[dict[str, Any]]
     plots: list[str]
+    robots: dict[str, Any] | None = None
 
 
 class PanelOut(BaseModel):

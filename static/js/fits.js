@@ -10,6 +10,7 @@ const ANALYSES = [
   ["money", "money: MaxEnt IRL of ω_B, ω_D, ω_J"],
   ["lag", "lag: observation-lag model tests"],
   ["fog", "fog: AdaptiveSwitch against ForwardExplore"],
+  ["robots", "robots on each hunt's world (adaptive-switch, frontier, forward-explore), drawn in the hunts plot"],
 ];
 const fitsView = { study: null, timer: null, people: {}, open: null };
 

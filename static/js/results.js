@@ -42,7 +42,12 @@ async function showResults(study) {
     <td>${fmt(c.rt_q25_ms, 0)} / ${fmt(c.rt_median_ms, 0)} / ${fmt(c.rt_q75_ms, 0)}</td></tr>`).join("")
     || `<tr><td colspan="8" class="muted">no passive trials yet</td></tr>`;
   const figures = r.plots.map((name) => {
-    const title = PLOT_TITLES[name] || `Trajectories: ${name.replace("trajectories-", "")}`;
+    let title = PLOT_TITLES[name] || `Trajectories: ${name.replace("trajectories-", "")}`;
+    if (name === "hunts") {
+      title += r.robots
+        ? ` — robots on the same worlds from the robots job of ${(r.robots.finished_at || "").replace("T", " ").slice(0, 16)} (${r.robots.n_hunts} hunts)`
+        : " — run the robots job under Fits to draw robots on the same worlds";
+    }
     const traj = name.startsWith("trajectories-");
     return `<figure class="plot"><figcaption>${escapeHtml(title)} ${downloads(study, name)}</figcaption>
       <img alt="${escapeHtml(title)}" data-plot="${escapeHtml(name)}" ${traj ? 'class="clickable" title="click a participant to replay their hunt beside robots"' : ""}

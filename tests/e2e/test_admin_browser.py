@@ -248,3 +248,39 @@ def test_a_participants_fitted_robot_starts_beside_their_hunt_in_one_click(brows
         assert not errors, errors
     finally:
         page.close()
+
+
+def test_robots_on_the_participants_worlds_are_drawn_in_the_hunts_plot(browser, app_server, shots):
+    built = build_study(app_server.app.state.store, n=4)
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    try:
+        page.goto(app_server.url + "/admin")
+        page.fill("#token", ADMIN_TOKEN)
+        page.click("button[type=submit]")
+        page.click(f"#studies button[data-results='{built.study}']")
+        page.wait_for_selector("#fit-form")
+        hunts = "#results figure:has(img[data-plot='hunts'])"
+        assert "run the robots job" in page.inner_text(f"{hunts} figcaption")
+        page.select_option("#fit-analysis", "robots")
+        page.click("#fit-form button[type=submit]")
+        page.wait_for_function(
+            "document.querySelector('#fit-jobs tbody tr td.state')?.innerText.startsWith('done')",
+            timeout=120_000,
+        )
+        page.click("#results-close")
+        page.click(f"#studies button[data-results='{built.study}']")
+        caption = page.locator(f"{hunts} figcaption")
+        caption.wait_for()
+        assert "robots on the same worlds from the robots job" in caption.inner_text()
+        assert "(12 hunts)" in caption.inner_text()
+        page.wait_for_function("document.querySelector(\"img[data-plot='hunts']\").naturalWidth > 0")
+        page.locator(hunts).screenshot(path=str(shots / "hunts-robots.png"))
+        page.click("#fit-jobs tbody tr:first-child button[data-act=show]")
+        page.wait_for_selector("#fit-result table")
+        found = page.inner_text("#fit-result")
+        assert "per participant's hunt: theirs beside each robot's on that world" in found
+        assert not errors, errors
+    finally:
+        page.close()

@@ -85,7 +85,7 @@ def test_cancel_resume_and_interrupt(store, study):
 
 def test_bad_input_is_named(store, study):
     study_id, people = study
-    with pytest.raises(ValueError, match="unknown analysis 'nope'; known: passive, money, lag, fog"):
+    with pytest.raises(ValueError, match="unknown analysis 'nope'; known: passive, money, lag, fog, robots"):
         store.create_fit_job(study_id, "nope")
     with pytest.raises(UnknownStudy):
         store.create_fit_job("no-such-study", "money")

@@ -1,4 +1,5 @@
-"""Fit jobs: a study's fits run by the web app, where each stands and what it wrote.
+"""Fit jobs: a study's fits (and its robots on the hunts' worlds) run by the web app, where each stands and
+what it wrote.
 
 Revision ID: 0010
 Revises: 0009
@@ -14,7 +15,7 @@ down_revision = "0009"
 branch_labels = None
 depends_on = None
 
-ANALYSES = ("passive", "money", "lag", "fog")
+ANALYSES = ("passive", "money", "lag", "fog", "robots")
 STATES = ("queued", "running", "done", "failed", "cancelled", "interrupted")
 
 
