@@ -3,9 +3,10 @@
 | step | where |
 |---|---|
 | a job is queued, claimed, ended, cancelled, resumed, interrupted (the states) | `app.store.fit_jobs` |
-| a claimed job runs `treasurehunt fit ANALYSIS study:ID` as a child process | `FitJobRunner._launch` |
+| a claimed job runs `treasurehunt fit ANALYSIS study:ID` as a child process | `FitJobRunner._launch`, |
+|  | `LocalFit` (or a Dask task's child: `app.results.dask_jobs`) |
 | while it runs: its progress file read into the job, a cancel request kills it | `FitJobRunner._watch` |
-| it ends: every file it wrote kept in the job (the CLI's JSON, byte for byte) | `FitJobRunner._finish` |
+| it ends: every file it wrote kept in the job (the CLI's JSON, byte for byte) | `outcome_of` |
 | what a finished job found, per participant and pooled, for the page | `app.results.fit_summary` |
 
 Why a child process per job: a fit is CPU-bound for seconds to minutes, and one Python process is one core
@@ -17,8 +18,8 @@ argv: `ps` shows argv to every user of the machine).
 A runner is one per server process (`runner` = the worker id, `main` without one). At its start it marks
 the jobs it had left `running` interrupted: it was killed or crashed, and with it its children (each child
 is killed when the thread that started it dies: Linux's parent-death signal). Another process's jobs are
-left alone. A queued job is taken by whichever runner claims it first (`Store.claim_fit_job`). No Dask
-here: a fit is one process; `treasurehunt batch --dask` is where the simulations meet a cluster.
+left alone. A queued job is taken by whichever runner claims it first (`Store.claim_fit_job`). With a
+scheduler's address the children are started by tasks on a Dask cluster instead (app.results.dask_jobs).
 """
 
 from __future__ import annotations
@@ -56,36 +57,115 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in the child between 
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
-def fit_command(job: FitJob, out: Path, progress: Path) -> list[str]:
-    """The child's argv: the CLI's `fit` (for `robots`, its `compare`), as a researcher would type it."""
+def fit_args(job: FitJob) -> list[str]:
+    """The job as the CLI's arguments: `fit ANALYSIS study:ID …` (for `robots`, `compare study:ID …`)."""
     command = ["compare"] if job.analysis == "robots" else ["fit", job.analysis]
-    argv = [sys.executable, "-m", "app.cli", *command, f"study:{job.study_id}"]
-    argv += ["--out", str(out), "--progress", str(progress)]
+    args = [*command, f"study:{job.study_id}"]
     if job.participants is not None:
-        argv += ["--participants", ",".join(job.participants)]
+        args += ["--participants", ",".join(job.participants)]
     if job.include_pilot:
-        argv.append("--include-pilot")
-    return argv
+        args.append("--include-pilot")
+    return args
 
 
-@dataclass
-class _Running:
-    job: FitJob
-    process: subprocess.Popen
-    folder: Path
-    stderr: Any
-    progress_seen: float = 0.0  # mtime of the progress file last stored
+def fit_command(args: list[str], folder: Path) -> list[str]:
+    """The child's argv, as a researcher would type it, writing into `folder`."""
+    return [sys.executable, "-m", "app.cli", *args, "--out", str(folder / OUT_NAME), "--progress",
+            str(folder / PROGRESS_NAME)]  # fmt: skip
+
+
+def start_fit(args: list[str], database_url: str, folder: Path, stderr: Any) -> subprocess.Popen:
+    """The fit as a child process writing into `folder`, its stderr into the open file `stderr`; it dies with
+    the thread that started it."""
+    return subprocess.Popen(
+        fit_command(args, folder),
+        cwd=folder,
+        env={**os.environ, ENV_URL: database_url, "PYTHONUNBUFFERED": "1"},
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=stderr,
+        preexec_fn=_die_with_parent,
+    )
+
+
+@dataclass(frozen=True)
+class Outcome:
+    state: str  # done, failed or cancelled
+    files: dict[str, str] | None = None
+    error: str | None = None
+
+
+def outcome_of(folder: Path, code: int | None, stderr: Any) -> Outcome:
+    """What an ended fit gives: every JSON file it wrote (done), or what it said before it failed."""
+    if code == 0:
+        files = {p.name: p.read_text(encoding="utf-8") for p in sorted(folder.glob("*.json")) if p.is_file()}
+        return Outcome("done", files=files)
+    stderr.flush()
+    stderr.seek(0)
+    text = stderr.read().decode("utf-8", "replace")
+    lines = [line for line in text.replace("\r", "\n").splitlines() if line.strip()]
+    said = "\n".join(lines[-ERROR_LINES:]) or "(it said nothing)"
+    how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit {code}"
+    return Outcome("failed", error=f"the fit failed ({how}):\n{said}")
+
+
+class LocalFit:
+    """A fit in a child process of this server."""
+
+    def __init__(self, job: FitJob, database_url: str) -> None:
+        self.folder = Path(tempfile.mkdtemp(prefix=f"fit-{job.id[:8]}-"))
+        self.stderr = open(self.folder / "stderr.txt", "w+b")  # noqa: SIM115 - closed in close()
+        try:
+            self.process = start_fit(fit_args(job), database_url, self.folder, self.stderr)
+        except OSError:
+            self.close()
+            raise
+        self.where = f"pid {self.process.pid}"
+        self._seen: float | None = None  # the progress file's mtime last reported
+
+    def progress(self) -> dict[str, Any] | None:
+        """The fit's progress when it changed since the last call, else None."""
+        path = self.folder / PROGRESS_NAME
+        try:
+            mtime = path.stat().st_mtime
+        except FileNotFoundError:
+            mtime = 0.0
+        if mtime == self._seen:
+            return None
+        self._seen = mtime
+        return {"stages": read_progress(path), "pid": self.process.pid, "at": time.time()}
+
+    def poll(self) -> Outcome | None:
+        code = self.process.poll()
+        return None if code is None else outcome_of(self.folder, code, self.stderr)
+
+    def cancel(self) -> None:
+        with contextlib.suppress(ProcessLookupError):
+            self.process.kill()
+        self.process.wait(timeout=30)
+
+    def close(self) -> None:
+        self.stderr.close()
+        shutil.rmtree(self.folder, ignore_errors=True)
 
 
 class FitJobRunner:
-    """Runs the queued fit jobs of the store, `workers` at a time, in a thread of its own (`start`/`stop`)."""
+    """Runs the queued fit jobs of the store, `workers` at a time, in a thread of its own (`start`/`stop`):
+    in child processes, or on the Dask cluster at `dask_address` (app.results.dask_jobs)."""
 
     def __init__(
-        self, store: Store, database_url: str, runner: str, workers: int = 1, poll_s: float = 0.3
+        self,
+        store: Store,
+        database_url: str,
+        runner: str,
+        workers: int = 1,
+        poll_s: float = 0.3,
+        dask_address: str | None = None,
     ) -> None:
         self.store, self.database_url, self.runner = store, database_url, runner
-        self.workers, self.poll_s = workers, poll_s
-        self._running: dict[str, _Running] = {}
+        self.workers, self.poll_s, self.dask_address = workers, poll_s, dask_address
+        self._running: dict[str, Any] = {}  # job id -> LocalFit or DaskFit
+        self._cluster: Any = None  # the Dask client, made at the first job
         self._stop = threading.Event()
         self._wake = threading.Event()
         self._thread: threading.Thread | None = None
@@ -123,9 +203,14 @@ class FitJobRunner:
                 self._wake.wait(self.poll_s)
                 self._wake.clear()
         finally:
-            for job_id in list(self._running):
-                self._kill(job_id)
+            for run in self._running.values():
+                with contextlib.suppress(Exception):
+                    run.cancel()
+                run.close()
+            self._running.clear()
             self.store.interrupt_fit_jobs(self.runner)
+            if self._cluster is not None:
+                self._cluster.close()
 
     def _tick(self) -> None:
         for job_id in list(self._running):
@@ -137,86 +222,37 @@ class FitJobRunner:
             self._launch(job)
 
     def _launch(self, job: FitJob) -> None:
-        folder = Path(tempfile.mkdtemp(prefix=f"fit-{job.id[:8]}-"))
-        env = {**os.environ, ENV_URL: self.database_url, "PYTHONUNBUFFERED": "1"}
-        stderr = open(folder / "stderr.txt", "w+b")  # noqa: SIM115 - closed in _finish
         try:
-            process = subprocess.Popen(
-                fit_command(job, folder / OUT_NAME, folder / PROGRESS_NAME),
-                cwd=folder,
-                env=env,
-                stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL,
-                stderr=stderr,
-                preexec_fn=_die_with_parent,
-            )
-        except OSError as exc:
-            stderr.close()
-            shutil.rmtree(folder, ignore_errors=True)
+            if self.dask_address is None:
+                run = LocalFit(job, self.database_url)
+            else:
+                from app.results.dask_jobs import DaskFit, connect
+
+                self._cluster = self._cluster or connect(self.dask_address)
+                run = DaskFit(self._cluster, job, self.database_url)
+        except (OSError, ValueError) as exc:
             self.store.finish_fit_job(job.id, "failed", error=f"could not start the fit: {exc}")
             return
-        log.info("fit job %s: %s of %s started (pid %d)", job.id, job.analysis, job.study_id, process.pid)
-        self._running[job.id] = _Running(job, process, folder, stderr)
-        self.store.set_fit_job_progress(job.id, {"stages": [], "pid": process.pid, "at": time.time()})
+        log.info("fit job %s: %s of %s started (%s)", job.id, job.analysis, job.study_id, run.where)
+        self._running[job.id] = run
+        self.store.set_fit_job_progress(job.id, run.progress() or {"stages": [], "at": time.time()})
 
     def _watch(self, job_id: str) -> None:
         run = self._running[job_id]
-        self._store_progress(run)
-        if run.process.poll() is not None:
-            self._finish(job_id)
+        progress = run.progress()
+        if progress is not None:
+            self.store.set_fit_job_progress(job_id, progress)
+        outcome = run.poll()
+        if outcome is None and self.store.fit_job(job_id).cancel_requested:
+            run.cancel()
+            outcome = Outcome("cancelled")
+        if outcome is None:
             return
-        if self.store.fit_job(job_id).cancel_requested:
-            self._kill(job_id)
-            self.store.finish_fit_job(job_id, "cancelled", progress=_progress(run))
-            log.info("fit job %s cancelled", job_id)
-
-    def _store_progress(self, run: _Running) -> None:
-        path = run.folder / PROGRESS_NAME
-        with contextlib.suppress(FileNotFoundError):
-            mtime = path.stat().st_mtime
-            if mtime != run.progress_seen:
-                run.progress_seen = mtime
-                self.store.set_fit_job_progress(run.job.id, _progress(run))
-
-    def _finish(self, job_id: str) -> None:
-        run = self._running.pop(job_id)
+        del self._running[job_id]
         try:
-            code = run.process.returncode
-            progress = _progress(run)
-            if code == 0:
-                files = {
-                    p.name: p.read_text(encoding="utf-8")
-                    for p in sorted(run.folder.glob("*.json"))
-                    if p.is_file()
-                }
-                self.store.finish_fit_job(job_id, "done", files=files, progress=progress)
-                log.info("fit job %s done: %s", job_id, ", ".join(files))
-            else:
-                self.store.finish_fit_job(job_id, "failed", error=_error(run, code), progress=progress)
-                log.warning("fit job %s failed (exit %s)", job_id, code)
+            self.store.finish_fit_job(
+                job_id, outcome.state, files=outcome.files, error=outcome.error, progress=run.progress()
+            )
         finally:
-            run.stderr.close()
-            shutil.rmtree(run.folder, ignore_errors=True)
-
-    def _kill(self, job_id: str) -> None:
-        run = self._running.pop(job_id)
-        with contextlib.suppress(ProcessLookupError):
-            run.process.kill()
-        run.process.wait(timeout=30)
-        run.stderr.close()
-        shutil.rmtree(run.folder, ignore_errors=True)
-
-
-def _progress(run: _Running) -> dict[str, Any]:
-    return {"stages": read_progress(run.folder / PROGRESS_NAME), "pid": run.process.pid, "at": time.time()}
-
-
-def _error(run: _Running, code: int | None) -> str:
-    """What the fit said before it failed: its last stderr lines (the CLI's one-line error, a traceback)."""
-    run.stderr.flush()
-    run.stderr.seek(0)
-    text = run.stderr.read().decode("utf-8", "replace")
-    lines = [line for line in text.replace("\r", "\n").splitlines() if line.strip()]
-    said = "\n".join(lines[-ERROR_LINES:]) or "(it said nothing)"
-    how = f"killed by signal {-code}" if code is not None and code < 0 else f"exit {code}"
-    return f"the fit failed ({how}):\n{said}"
+            run.close()
+        log.info("fit job %s %s", job_id, outcome.state)

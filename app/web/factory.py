@@ -124,7 +124,13 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
         fit_jobs = (
             None
             if is_memory_sqlite(make_url(url))
-            else FitJobRunner(store, url, runner=settings.worker_id or "main", workers=settings.fit_workers)
+            else FitJobRunner(
+                store,
+                url,
+                runner=settings.worker_id or "main",
+                workers=settings.fit_workers,
+                dask_address=settings.fit_dask_address,
+            )
         )
         if fit_jobs is not None:
             await run_in_threadpool(fit_jobs.start)

@@ -16,6 +16,7 @@
 | worker_id | TREASUREHUNT_WORKER_ID | none; `a`: run ids `a-…`, cookie th_instance=a (several instances) |
 | hunt_workers | TREASUREHUNT_HUNT_WORKERS | one per core: processes the hunts run in (0: none) |
 | fit_workers | TREASUREHUNT_FIT_WORKERS | 1 fit job at a time in this process's children (0: none here) |
+| fit_dask_address | TREASUREHUNT_FIT_DASK_ADDRESS | none; a scheduler (`tcp://host:8786`): fits run there |
 """
 
 from __future__ import annotations
@@ -54,6 +55,8 @@ class Settings(BaseSettings):
     # a study's fits (app.results.jobs) run in this many child processes at once; 0: this instance runs
     # none (with several instances sharing a database, any instance with workers takes the queued jobs)
     fit_workers: int = Field(1, ge=0, le=16)
+    # with a Dask scheduler's address, the fit jobs run as tasks on its cluster (fit_workers at once)
+    fit_dask_address: str | None = Field(None, max_length=200)
 
     @property
     def max_import_bytes(self) -> int:

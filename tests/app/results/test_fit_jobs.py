@@ -175,3 +175,54 @@ def alive(pid: int) -> bool:
         return "\nState:\tZ" not in Path(f"/proc/{pid}/status").read_text()
     except FileNotFoundError:
         return False
+
+
+@pytest.fixture(scope="module")
+def scheduler():
+    """A Dask LocalCluster of one worker process (the fits' child processes start from its task)."""
+    import logging
+
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=2,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.WARNING,
+    )
+    yield cluster.scheduler_address
+    cluster.close()
+
+
+def test_jobs_on_a_dask_cluster_write_what_the_cli_writes_and_cancel(built, db_url, tmp_path, scheduler):
+    store, study = built
+    runner = FitJobRunner(store, db_url, "main", workers=2, dask_address=scheduler)
+    runner.start()
+    try:
+        lag = store.create_fit_job(study.study, "lag")
+        doomed = store.create_fit_job(study.study, "fog")
+        runner.wake()
+        running = wait_for(store, doomed, ("running",))
+        store.cancel_fit_job(doomed)
+        runner.wake()
+        assert wait_for(store, doomed, ("cancelled", "done")).state == "cancelled"
+        done = wait_for(store, lag, ("done", "failed"))
+    finally:
+        runner.stop()
+    assert done.state == "done", done.error
+    assert done.files == cli_json(db_url, "lag", study.study, tmp_path / "lag")
+    assert {s["stage"] for s in done.progress["stages"]} == {"reading logs", "lag tests"}
+    assert done.progress["worker"].startswith("tcp://")  # it ran on the cluster's worker
+    assert running.runner == "main"
+
+
+def test_an_unreachable_scheduler_fails_the_job_saying_so(built, db_url):
+    store, study = built
+    pytest.importorskip("distributed")
+    runner = FitJobRunner(store, db_url, "main", dask_address="tcp://127.0.0.1:9")  # nobody listens there
+    runner.start()
+    try:
+        job = wait_for(store, store.create_fit_job(study.study, "lag"), ("done", "failed"), timeout_s=60)
+    finally:
+        runner.stop()
+    assert job.state == "failed" and "no Dask scheduler at tcp://127.0.0.1:9" in job.error
