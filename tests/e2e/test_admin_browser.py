@@ -284,3 +284,63 @@ def test_robots_on_the_participants_worlds_are_drawn_in_the_hunts_plot(browser, 
         assert not errors, errors
     finally:
         page.close()
+
+
+def test_a_passive_fit_from_the_page_on_a_study_scripted_participants_played(
+    browser, local_app_server, shots, tmp_path
+):
+    """Two scripted participants play a shortened demo study through the server (passive task, hunt); the
+    experimenter fits the passive task from the page: progress per participant, findings, the CLI's JSON."""
+    import json as json_module
+
+    import app.study
+    from testkit.study_flow import participant_client, play_hunt, walk_to_active
+
+    server = local_app_server
+    demo = json_module.loads((Path(app.study.__file__).parent / "protocols" / "demo.json").read_text("utf-8"))
+    demo["id"] = "scripted"
+    (active,) = [s for s in demo["steps"] if s["kind"] == "active"]
+    active["conditions"] = [{"condition": "fog", "horizon_s": 4}]
+    headers = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
+    with participant_client(server.url) as admin:
+        files = {"file": ("demo.json", json_module.dumps(demo).encode())}
+        r = admin.post("/api/studies", headers=headers, data={"study_id": "scripted"}, files=files)
+        assert r.status_code == 201, r.text
+    store = server.app.state.store
+    for pid in ("S1", "S2"):
+        with participant_client(server.url) as client:
+            walk_to_active(client, "scripted", pid)
+            play_hunt(server, client, "scripted", store.participant_by_pid("scripted", pid).id)
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    try:
+        page.goto(server.url + "/admin")
+        page.fill("#token", ADMIN_TOKEN)
+        page.click("button[type=submit]")
+        page.click("#studies button[data-results='scripted']")
+        page.wait_for_selector("#fit-form")
+        page.select_option("#fit-analysis", "passive")
+        page.click("#fit-form button[type=submit]")
+        page.wait_for_function(
+            "document.querySelector('#fit-jobs tbody tr td.state')?.innerText.startsWith('done')",
+            timeout=180_000,
+        )
+        assert "per participant (fit passive): 2 of 2 done" in page.inner_text(
+            "#fit-jobs tbody tr:first-child"
+        )
+        page.click("#fit-jobs tbody tr:first-child button[data-act=show]")
+        page.wait_for_selector("#fit-result table")
+        found = page.inner_text("#fit-result")
+        assert "pooled, per level" in found and "S1 (" in found and "S2 (" in found
+        page.locator("#fits").screenshot(path=str(shots / "fits-passive-scripted.png"))
+        with page.expect_download() as download:
+            page.click("#fit-jobs tbody tr:first-child a[download]")
+        got = Path(download.value.path()).read_bytes()
+        out = tmp_path / "cli" / "fit.json"
+        url = database_url_for(server.app.state.settings.data_dir)
+        assert main(["fit", "passive", "study:scripted", "--database-url", url, "--out", str(out)]) == 0
+        assert got == out.read_bytes()
+        assert not errors, errors
+    finally:
+        page.close()
