@@ -235,7 +235,7 @@ def fit_rt(
                 f.level,
                 float(g.deadline_ms),
                 t[0].n,
-                int(t[0].censored.sum()),
+                0 if g.censored_patterns is None else len(g.censored_patterns),  # not Σ over t's rows
                 hs,
                 winner([h.name for h in hs], [h.loglik for h in hs]),
                 winner([h.name for h in hs], [h.log_evidence for h in hs]),

@@ -71,18 +71,23 @@ def fitted():
         ("e", "ProbGain", "none", 0.5),
     ]
     logs = [_participant(n, h, lv, g, seed=10 + i) for i, (n, h, lv, g) in enumerate(people)]
-    return people, fit_passive(logs)
+    return (
+        people,
+        fit_passive(logs),
+        sum(1 for log in logs for t in log.trials if t.phase == "test" and t.timed_out),
+    )
 
 
 def test_the_population_constants_come_back(fitted):
-    _, fit = fitted
+    _, fit, timed_out = fitted
     p = fit.rt.params
     assert abs(p.t0_ms - 250) < 25 and abs(p.ms_per_feature - 60) < 8 and abs(p.sd_ms - 40) < 6
     assert fit.rt.n_censored > 0  # the intense and moderate deadlines cut some trials off
+    assert fit.rt.n_censored == timed_out  # each timed-out trial once (it was once per distinct γ row)
 
 
 def test_lambda_and_the_heuristic_come_back_from_response_times(fitted):
-    people, fit = fitted
+    people, fit, _ = fitted
     by = {g.participant: g for g in fit.rt.groups}
     choice = {g.participant: g for g in fit.groups}
     for name, heuristic, _, gamma in people:
