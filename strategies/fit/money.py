@@ -183,6 +183,8 @@ def decisions_from_log(
             if tid not in targets:
                 raise ValueError(f"episode {episode}: step {r} tests unknown target {tid!r}")
             tests.append((r, test["kind"], tid))
+            # accepted, so in reach when it was chosen (row r-1's state, or the start's, which no row logs)
+            detect_step[tid] = min(detect_step.get(tid, r), r)
             if test["kind"] == "observe":
                 reads[tid].append(r)
             elif test["kind"] == "classify":

@@ -35,11 +35,12 @@ def fit_passive(
     gammas: np.ndarray = GAMMA_GRID,
     each: Callable[[Iterable], Iterable] = lambda it: it,
     response_times: bool = True,
+    merge: bool = False,
 ) -> PassiveFit:
     """Group, fit every group, pool per level. ``each`` wraps the loop over groups (a progress bar).
     With ``response_times``, also the joint fit of choices and response times
     (`strategies.fit.passive.rt`, which assumes a response-time model beyond the paper)."""
-    model, groups = group_trials(logs, include_training=include_training)
+    model, groups = group_trials(logs, include_training=include_training, merge=merge)
     g = np.asarray(gammas, dtype=float)
     if g.ndim != 1 or g.size == 0 or np.any(g <= 0) or np.any(g > 1):
         raise ValueError(f"gammas must be a non-empty 1-D grid in (0, 1], got {gammas!r:.60}")

@@ -64,9 +64,15 @@ def _participant(log: PassiveLog) -> str:
     return log.source or "participant"
 
 
+LATE_TOLERANCE_MS = 50.0  # an answer this far past its deadline is a clock's rounding; beyond, a timeout
+
+
 def check_trial(t) -> str | None:
     """What makes a passive trial unusable for the fit (None: nothing): a phase other than "training" or
-    "test", a deadline that is not positive, a response on a trial marked timed out or interrupted."""
+    "test", a deadline that is not positive, a response on a trial marked timed out or interrupted, no
+    response on a trial marked neither (it would drop out of every count), an answer whose response time is
+    past its deadline (a late answer is a timeout: the study stores it so), identical left and right cues
+    (no side is right)."""
     if t.phase not in PHASES:
         return f"phase {t.phase!r} is not one of {list(PHASES)!r}"
     if t.deadline_ms is not None and not t.deadline_ms > 0:
@@ -75,24 +81,34 @@ def check_trial(t) -> str | None:
         return f"response {t.response!r} on a trial marked timed_out: true"
     if t.response is not None and t.interrupted:
         return f"response {t.response!r} on a trial marked interrupted: true"
+    if t.response is None and not t.timed_out and not t.interrupted:
+        return "no response on a trial marked neither timed_out nor interrupted: say which it was"
+    limit_ms = None if t.deadline_ms is None else t.deadline_ms + LATE_TOLERANCE_MS
+    if t.response is not None and t.rt_ms is not None and limit_ms is not None and t.rt_ms > limit_ms:
+        late = f"answered with rt_ms {t.rt_ms!r} past its deadline of {t.deadline_ms!r} ms"
+        return late + ": a late answer times out"
+    if tuple(t.left_cues) == tuple(t.right_cues):
+        return f"left and right cues are identical ({list(t.left_cues)!r}): no side is the right answer"
     return None
 
 
 def group_trials(
-    logs: Iterable[PassiveLog], *, include_training: bool = False
+    logs: Iterable[PassiveLog], *, include_training: bool = False, merge: bool = False
 ) -> tuple[PairModel, tuple[TrialGroup, ...]]:
     """The logs' cue table and their trials grouped by participant (header participant, else session,
     else the file) × deadline. Only ``phase == "test"`` trials unless ``include_training``. All logs must
     share one cue table; no trial to fit at all is a ValueError, and so is a trial `check_trial` refuses.
     A trial is counted once per participant and trial id, however often it is given (the same log twice,
     or a row repeated in one file: ``n_duplicates`` counts the copies left out); one id with two
-    different contents is a ValueError."""
+    different contents is a ValueError. One participant id in logs of two different sessions is a ValueError
+    (two people relabelled alike, or one person's two visits) unless ``merge``: then they are one."""
     logs = list(logs)
     if not logs:
         raise ValueError("no passive logs given")
     model = PairModel.from_header(logs[0].header, logs[0].source or "<log>")
     acc: dict[tuple[str, float | None], dict] = {}
     seen: dict[tuple[str, str], tuple] = {}  # (participant, trial id) -> (record, source)
+    sessions: dict[str, tuple] = {}  # participant -> (the session of their first log, its source)
     for log in logs:
         other = PairModel.from_header(log.header, log.source or "<log>")
         if other != model:
@@ -102,6 +118,14 @@ def group_trials(
                 "cue table at a time"
             )
         who = _participant(log)
+        session = log.header.get("session")
+        before = sessions.setdefault(who, (session, log.source))
+        if not merge and session is not None and before[0] is not None and before[0] != session:
+            raise ValueError(
+                f"participant {who!r} is in two sessions, {before[0]!r} ({before[1] or '<log>'}) and "
+                f"{session!r} ({log.source or '<log>'}): two people with one id, or one person's two visits? "
+                "give --merge to fit them as one participant"
+            )
         for t in log.trials:
             problem = check_trial(t)
             if problem is not None:

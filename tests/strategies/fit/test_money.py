@@ -341,3 +341,24 @@ def test_false_alarms_in_view_are_not_candidates():
     decisions = decisions_from_log(episode)
     assert decisions
     assert not any(c[0].startswith("?") for d in decisions for c in d.choices)
+
+
+def test_a_target_in_reach_at_the_start_is_a_candidate_of_the_first_decision(scenario):
+    """No row logs the start's view: a target read and classified at once (row 0) was skipped as "never
+    detected", and a scripted participant starting beside one left the money fit nothing to fit."""
+    log = MemoryLog()
+    run_episode(Episode(scenario, "money", 0), make_strategy("script"), log=log, max_steps=1)
+    header = log.rows[0]
+    a = header["targets"][0]
+    pose = [a["position_m"][0] - 0.5, a["position_m"][1], 0.0]
+    rows = [
+        header,
+        {"type": "step", "k": 0, "pose": pose, "visible": [a["id"]], "J": 1,
+         "test": {"kind": "observe", "target": a["id"]}, "outcome": {"accepted": True, "info_bits": 0.1}},
+        {"type": "step", "k": 1, "pose": pose, "visible": [a["id"]], "J": 1,
+         "test": {"kind": "classify", "target": a["id"], "label": "treasure"}, "outcome": {"accepted": True}},
+        {"type": "end", "k": 2, "t_s": 0.2, "reason": "time_up"},
+    ]  # fmt: skip
+    skipped = []
+    decisions = decisions_from_log(parse_rows(rows), 0, skipped=skipped)
+    assert [(d.k, d.target, d.n_read) for d in decisions] == [(0, a["id"], 1)] and skipped == []

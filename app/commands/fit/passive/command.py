@@ -62,6 +62,11 @@ def add_fit_arguments(parser: argparse.ArgumentParser) -> None:
         help="skip the joint fit of choices and response times (the `rt` block). " + RT_ASSUMPTION,
     )
     parser.add_argument(
+        "--merge",
+        action="store_true",
+        help="fit logs of one participant id from different sessions as one participant (default: refused)",
+    )
+    parser.add_argument(
         "--include-training",
         action="store_true",
         help="also fit the training phase (default: test trials only; training trials are grouped by "
@@ -111,6 +116,7 @@ def run_fit(args: argparse.Namespace) -> int:
             groups := list(groups), "fit passive", "group", [g.participant for g in groups]
         ),
         response_times=not args.no_rt,
+        merge=args.merge,
     )
     # a study's logs are temporary files (study:ID) or the export's: name them by whose they are
     names = [f"study {labels[p].study}: {labels[p].describe()}" if p in labels else str(p) for p in args.logs]

@@ -84,6 +84,17 @@ def test_a_log_given_twice_or_a_repeated_row_is_counted_once():
         (dict(deadline_ms=0), "deadline_ms must be > 0, got 0"),
         (dict(timed_out=True), "response 'left' on a trial marked timed_out: true"),
         (dict(interrupted=True), "response 'left' on a trial marked interrupted: true"),
+        # these three were taken silently: a miss that dropped out of every count, a late answer fitted as an
+        # uncensored response time, a pair with no right side
+        (dict(response=None), "no response on a trial marked neither timed_out nor interrupted"),
+        (
+            dict(rt_ms=4500.0, deadline_ms=1500.0),
+            "answered with rt_ms 4500.0 past its deadline of 1500.0 ms: a late answer times out",
+        ),
+        (
+            dict(left_cues=(1, 0, 1, 0), right_cues=(1, 0, 1, 0)),
+            r"left and right cues are identical \(\[1, 0, 1, 0\]\)",
+        ),
     ],
 )
 def test_unusable_trials_are_refused_naming_the_trial(change, message):
@@ -93,3 +104,21 @@ def test_unusable_trials_are_refused_naming_the_trial(change, message):
     assert check_trial(log.trials[7]) is None
     with pytest.raises(ValueError, match=r"p1\.jsonl: trial 't7': " + message):
         group_trials([bad])
+
+
+def test_one_participant_id_in_two_sessions_is_refused_unless_merged():
+    """Another person's file relabelled with the same participant id was merged into one participant of 480
+    trials; now it is named, and --merge (``merge=True``) fits the two sessions as one person on purpose."""
+    trials, answers = simulate_subset_agent([1, 1, 0, 0], "moderate", 0.1, seed=4, cues=DEFAULT_CUES)
+    mine = _log(trials, answers)
+    mine = replace(mine, header={**mine.header, "session": "s-1"})
+    theirs = replace(mine, header={**mine.header, "session": "s-2"}, source="relabelled.jsonl")
+    theirs = replace(theirs, trials=tuple(replace(t, id=t.id + "-b") for t in theirs.trials))
+    with pytest.raises(
+        ValueError, match=r"participant 'p1' is in two sessions, 's-1' \(p1\.jsonl\) and 's-2'"
+    ):
+        group_trials([mine, theirs])
+    (merged,) = group_trials([mine, theirs], merge=True)[1]
+    assert merged.n_trials == 480
+    (once,) = group_trials([mine, replace(mine, source="copy.jsonl")])[1]  # the same session twice: one log
+    assert once.n_trials == 240
