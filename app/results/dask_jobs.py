@@ -29,14 +29,20 @@ from app.store.fit_jobs import FitJob
 POLL_S = 0.3
 
 
-def connect(address: str) -> Any:
-    """A client of the scheduler at `address`; a ValueError naming it when there is none."""
+def _distributed() -> Any:
+    """dask.distributed (the `dask` extra), or a ValueError saying how to get it."""
     try:
-        from dask.distributed import Client
+        import dask.distributed
     except ImportError:
         raise ValueError("fit jobs on Dask need dask.distributed: pip install 'treasurehunt[dask]'") from None
+    return dask.distributed
+
+
+def connect(address: str) -> Any:
+    """A client of the scheduler at `address`; a ValueError naming it when there is none."""
+    distributed = _distributed()
     try:
-        return Client(address, timeout="10s", set_as_default=False)
+        return distributed.Client(address, timeout="10s", set_as_default=False)
     except (OSError, TimeoutError) as exc:
         raise ValueError(f"no Dask scheduler at {address}: {exc}") from None
 
@@ -47,11 +53,10 @@ def _names(job_id: str, attempt: int) -> tuple[str, str]:
 
 def run_fit_task(job_id: str, attempt: int, args: list[str], database_url: str) -> dict[str, Any]:
     """On a Dask worker: the fit, to its end or its cancel. Returns the outcome's fields."""
-    from distributed import Event, Variable, get_worker
-
+    distributed = _distributed()
     progress_name, cancel_name = _names(job_id, attempt)
-    progress, cancel = Variable(progress_name), Event(cancel_name)
-    where = get_worker().address
+    progress, cancel = distributed.Variable(progress_name), distributed.Event(cancel_name)
+    where = distributed.get_worker().address
     with tempfile.TemporaryDirectory(prefix=f"fit-{job_id[:8]}-") as tmp:
         folder = Path(tmp)
         with open(folder / "stderr.txt", "w+b") as stderr:
@@ -76,11 +81,10 @@ class DaskFit:
     """A fit job's task on the cluster, seen from the server (the interface of `LocalFit`)."""
 
     def __init__(self, client: Any, job: FitJob, database_url: str) -> None:
-        from distributed import Event, Variable
-
+        distributed = _distributed()
         progress_name, cancel_name = _names(job.id, job.attempts)
-        self._progress = Variable(progress_name, client=client)
-        self._cancel = Event(cancel_name, client=client)
+        self._progress = distributed.Variable(progress_name, client=client)
+        self._cancel = distributed.Event(cancel_name, client=client)
         self.future = client.submit(
             run_fit_task,
             job.id,
