@@ -134,6 +134,19 @@ class FitJobs(StoreBase):
             row = s.scalars(stmt).first()
             return None if row is None else _job(row)
 
+    def latest_done_fit_job_id(self, study_id: str, analysis: str) -> str | None:
+        """The id of `latest_done_fit_job`, without reading its files."""
+        with self._tx() as s:
+            stmt = (
+                select(FitJobRow.id)
+                .where(
+                    FitJobRow.study_id == study_id, FitJobRow.analysis == analysis, FitJobRow.state == "done"
+                )
+                .order_by(FitJobRow.finished_at.desc(), FitJobRow.id)
+                .limit(1)
+            )
+            return s.scalars(stmt).first()
+
     def claim_fit_job(self, runner: str) -> FitJob | None:
         """The oldest queued job, now `running` under `runner`; None when none is queued (or another process
         claimed it first)."""

@@ -95,7 +95,10 @@ class StudyResultsCache:
             with self._lock:
                 recent = self._recent.get(study_id)
             if recent is not None and time.monotonic() - recent[0] < FRESH_S:
-                return recent[1]
+                # a robots job that has just finished is shown at once (it changes the hunts plot)
+                robots = recent[1].robots
+                if (robots or {}).get("job") == store.latest_done_fit_job_id(study_id, "robots"):
+                    return recent[1]
             try:
                 results = study_results(store, study_id, self.hunts)
             except UnknownStudy:

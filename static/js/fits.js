@@ -10,7 +10,7 @@ const ANALYSES = [
   ["money", "money: MaxEnt IRL of ω_B, ω_D, ω_J"],
   ["lag", "lag: observation-lag model tests"],
   ["fog", "fog: AdaptiveSwitch against ForwardExplore"],
-  ["robots", "robots on each hunt's world (adaptive-switch, frontier, forward-explore), drawn in the hunts plot"],
+  ["robots", "robots on each hunt's world, for the hunts plot"],
 ];
 const fitsView = { study: null, timer: null, people: {}, open: null };
 
@@ -23,6 +23,7 @@ async function showFits(study) {
   clearTimeout(fitsView.timer);
   fitsView.study = study;
   fitsView.open = null;
+  fitsView.robotsDone = undefined;
   const box = $("fits");
   box.hidden = false;
   let people = [];
@@ -33,7 +34,7 @@ async function showFits(study) {
     `<option value="${escapeHtml(p.id)}">${escapeHtml(p.pid || p.id.slice(0, 8))}${p.pilot ? " (pilot)" : ""} · ${escapeHtml(p.group || "no group")}</option>`).join("");
   box.innerHTML = `<h2>Fits <span class="muted">the same code as <code>treasurehunt fit</code>, in a worker process</span></h2>
     <form id="fit-form" class="controls" style="max-width: 980px">
-      <label style="display:inline;margin:0">Analysis <select id="fit-analysis" style="width:auto">
+      <label style="display:inline;margin:0">Analysis <select id="fit-analysis" style="width:auto;max-width:100%">
         ${ANALYSES.map(([v, t]) => `<option value="${v}">${escapeHtml(t)}</option>`).join("")}</select></label>
       <label style="display:inline;margin:0"><input type="radio" name="fit-who" value="all" checked> every included participant</label>
       <label style="display:inline;margin:0"><input type="radio" name="fit-who" value="some"> only those chosen:</label>
@@ -130,6 +131,10 @@ async function refreshFits(study) {
       refreshFits(study);
     };
   }
+  // a robots job that has just finished redraws the results (its robots go into the hunts plot)
+  const robotsDone = jobs.filter((j) => j.analysis === "robots" && j.state === "done").map((j) => j.id).join();
+  if (fitsView.robotsDone !== undefined && robotsDone !== fitsView.robotsDone && typeof showResults === "function") showResults(study);
+  fitsView.robotsDone = robotsDone;
   if (jobs.some((j) => j.state === "queued" || j.state === "running")) fitsView.timer = setTimeout(() => refreshFits(study), FIT_POLL_MS);
 }
 

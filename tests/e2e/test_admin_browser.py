@@ -152,6 +152,31 @@ def test_a_study_s_results_show_its_plots_and_a_panel_click_replays_that_hunt(
         context.close()
 
 
+def _open_results(page, server, study: str) -> list[str]:
+    """Sign in on /admin and open the study's results and fits; the page's errors, collected from now."""
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(server.url + "/admin")
+    page.fill("#token", ADMIN_TOKEN)
+    page.click("button[type=submit]")
+    page.click(f"#studies button[data-results='{study}']")
+    page.wait_for_selector("#fit-form")
+    return errors
+
+
+def _fit(page, analysis: str, participants: list[str] | None = None, timeout_ms: int = 120_000) -> None:
+    """Start a fit from the form and wait until the newest job (listed first) is done."""
+    if participants is not None:
+        page.check("#fits input[value=some]")
+        page.select_option("#fit-people", participants)
+    page.select_option("#fit-analysis", analysis)
+    page.click("#fit-form button[type=submit]")
+    page.wait_for_function(
+        "document.querySelector('#fit-jobs tbody tr td.state')?.innerText.startsWith('done')",
+        timeout=timeout_ms,
+    )
+
+
 @pytest.mark.parametrize(("width", "height"), [(800, 600), (1366, 768)])
 def test_a_fit_run_from_the_results_page_shows_its_progress_and_findings_and_gives_the_clis_json(
     browser, app_server, shots, tmp_path, width, height
@@ -159,22 +184,9 @@ def test_a_fit_run_from_the_results_page_shows_its_progress_and_findings_and_giv
     built = build_study(app_server.app.state.store, n=4)
     context = browser.new_context(viewport={"width": width, "height": height}, accept_downloads=True)
     page = context.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
     try:
-        page.goto(app_server.url + "/admin")
-        page.fill("#token", ADMIN_TOKEN)
-        page.click("button[type=submit]")
-        page.click(f"#studies button[data-results='{built.study}']")
-        page.wait_for_selector("#fit-form")
-        # every included participant, the money fit
-        page.select_option("#fit-analysis", "money")
-        page.click("#fit-form button[type=submit]")
-        page.wait_for_selector("#fit-jobs tbody tr[data-job]")
-        page.wait_for_function(
-            "document.querySelector('#fit-jobs tbody tr td.state').innerText.startsWith('done')",
-            timeout=120_000,
-        )
+        errors = _open_results(page, app_server, built.study)
+        _fit(page, "money")  # every included participant
         progress = page.inner_text("#fit-jobs tbody tr:first-child")
         assert "reading logs" in progress and "decision points" in progress and "fit + bootstrap" in progress
         assert "per participant (decision points): 4 of 4 done" in progress
@@ -213,22 +225,9 @@ def test_a_fit_run_from_the_results_page_shows_its_progress_and_findings_and_giv
 def test_a_participants_fitted_robot_starts_beside_their_hunt_in_one_click(browser, app_server, shots):
     built = build_study(app_server.app.state.store, n=4)
     page = browser.new_page(viewport={"width": 1366, "height": 768})
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
     try:
-        page.goto(app_server.url + "/admin")
-        page.fill("#token", ADMIN_TOKEN)
-        page.click("button[type=submit]")
-        page.click(f"#studies button[data-results='{built.study}']")
-        page.wait_for_selector("#fit-form")
-        page.check("#fits input[value=some]")
-        page.select_option("#fit-people", [built.participants[2]])
-        page.select_option("#fit-analysis", "fog")
-        page.click("#fit-form button[type=submit]")
-        page.wait_for_function(
-            "document.querySelector('#fit-jobs tbody tr td.state')?.innerText.startsWith('done')",
-            timeout=120_000,
-        )
+        errors = _open_results(page, app_server, built.study)
+        _fit(page, "fog", [built.participants[2]])
         page.click("#fit-jobs tbody tr:first-child button[data-act=show]")
         page.click(f"#fit-result button[data-beside='{built.participants[2]}']")
         page.wait_for_url("**/watch?run=*", timeout=30_000)
@@ -253,22 +252,11 @@ def test_a_participants_fitted_robot_starts_beside_their_hunt_in_one_click(brows
 def test_robots_on_the_participants_worlds_are_drawn_in_the_hunts_plot(browser, app_server, shots):
     built = build_study(app_server.app.state.store, n=4)
     page = browser.new_page(viewport={"width": 1366, "height": 768})
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
     try:
-        page.goto(app_server.url + "/admin")
-        page.fill("#token", ADMIN_TOKEN)
-        page.click("button[type=submit]")
-        page.click(f"#studies button[data-results='{built.study}']")
-        page.wait_for_selector("#fit-form")
+        errors = _open_results(page, app_server, built.study)
         hunts = "#results figure:has(img[data-plot='hunts'])"
         assert "run the robots job" in page.inner_text(f"{hunts} figcaption")
-        page.select_option("#fit-analysis", "robots")
-        page.click("#fit-form button[type=submit]")
-        page.wait_for_function(
-            "document.querySelector('#fit-jobs tbody tr td.state')?.innerText.startsWith('done')",
-            timeout=120_000,
-        )
+        _fit(page, "robots")
         page.click("#results-close")
         page.click(f"#studies button[data-results='{built.study}']")
         caption = page.locator(f"{hunts} figcaption")
@@ -312,20 +300,9 @@ def test_a_passive_fit_from_the_page_on_a_study_scripted_participants_played(
             walk_to_active(client, "scripted", pid)
             play_hunt(server, client, "scripted", store.participant_by_pid("scripted", pid).id)
     page = browser.new_page(viewport={"width": 1366, "height": 768})
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
     try:
-        page.goto(server.url + "/admin")
-        page.fill("#token", ADMIN_TOKEN)
-        page.click("button[type=submit]")
-        page.click("#studies button[data-results='scripted']")
-        page.wait_for_selector("#fit-form")
-        page.select_option("#fit-analysis", "passive")
-        page.click("#fit-form button[type=submit]")
-        page.wait_for_function(
-            "document.querySelector('#fit-jobs tbody tr td.state')?.innerText.startsWith('done')",
-            timeout=180_000,
-        )
+        errors = _open_results(page, server, "scripted")
+        _fit(page, "passive", timeout_ms=180_000)
         assert "per participant (fit passive): 2 of 2 done" in page.inner_text(
             "#fit-jobs tbody tr:first-child"
         )
