@@ -43,6 +43,7 @@ TARGET_COLOURS = np.array(  # saturated: viser's lights wash pale colours out to
 )
 # One colour per lane, distinct up to 12 lanes (the table, the N_v plot and the 3D view use these; the
 # page gets them in each lane's status). None is near the depth rays' colour or the target states'.
+VIEW_ASPECT = 1.5  # the narrowest observer view framed whole (/watch at 800x600 is about 1.55)
 LABEL_CHARS = 28  # about a world's width of 3D text at the overview's distance
 LANE_COLOURS = (
     (230, 120, 30),  # orange
@@ -150,7 +151,8 @@ class ObserverScene:
         span_x = cols * ws.width_m + (cols - 1) * GAP_M
         span_y = rows * ws.height_m + (rows - 1) * GAP_M
         centre = (span_x / 2, ws.height_m - span_y / 2, 0.0)
-        span = max(span_x / 2.0, span_y)  # the view is about twice as wide as it is high
+        # the view is 1.5 to 2 times as wide as it is high (800x600 to wide screens): frame for the narrower
+        span = max(span_x / VIEW_ASPECT, span_y)
         server.initial_camera.look_at = centre
         server.initial_camera.position = (centre[0], centre[1] - 0.3 * span, 0.85 * span)
         server.initial_camera.up = (0.0, 0.0, 1.0)
