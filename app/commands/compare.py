@@ -26,7 +26,6 @@ from app.commands.import_cmd import add_database_options
 
 DEFAULT_STRATEGIES = ("adaptive-switch", "frontier", "forward-explore")
 SCHEMA = "treasurehunt.compare/1"
-METRICS = ("N_v", "correct", "D_m", "J", "B_bits", "eta_v", "eta_B", "eta_J", "time_s", "contact_s")
 
 
 def strategy_names(text: str) -> tuple[str, ...]:
@@ -43,7 +42,7 @@ def strategy_names(text: str) -> tuple[str, ...]:
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    from app.commands.fit.command import participant_ids
+    from app.commands.fit.command import add_study_options
 
     p = subparsers.add_parser(
         "compare",
@@ -60,11 +59,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         metavar="A,B,...",
         help=f"robot strategies, default parameters (default {','.join(DEFAULT_STRATEGIES)})",
     )
-    p.add_argument("--participants", type=participant_ids, default=None, metavar="ID,ID...",
-                   help="only these of the study's included participants (default: all)")  # fmt: skip
-    p.add_argument("--include-pilot", action="store_true", help="the pilot participants' hunts too")
-    p.add_argument("--progress", type=Path, default=None, metavar="FILE",
-                   help="append the progress to FILE, a JSON line per update (as fit's)")  # fmt: skip
+    add_study_options(p)
     add_database_options(p)
     p.set_defaults(handler=run)
 
@@ -122,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _metrics(log: Any) -> dict[str, Any]:
+    from app.results.study import HUNT_METRICS as METRICS  # the metrics the results page shows
     from sim.metrics import ETA_MIN_D_M, metrics_from_log
 
     m = metrics_from_log(log).as_dict()
@@ -168,6 +164,7 @@ def _mean(values: list[Any]) -> float | None:
 def _families(hunts: list[dict[str, Any]], strategies: tuple[str, ...]) -> dict[str, Any]:
     """Per condition family: the participants' and each robot's mean of every metric over the same worlds
     (η over paths under 2 m left out, as everywhere)."""
+    from app.results.study import HUNT_METRICS as METRICS
 
     def mean_of(rows: list[dict[str, Any]], metric: str) -> float | None:
         eta = metric.startswith("eta_")

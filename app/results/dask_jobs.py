@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from app.commands.fit.progress import read_progress
-from app.results.jobs import PROGRESS_NAME, Outcome, fit_args, outcome_of, start_fit
+from app.results.fit_child import PROGRESS_NAME, Outcome, fit_args, outcome_of, start_fit
 from app.store.fit_jobs import FitJob
 
 POLL_S = 0.3

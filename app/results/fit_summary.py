@@ -12,7 +12,7 @@ import json
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from app.results.jobs import OUT_NAME
+from app.results.fit_child import OUT_NAME
 
 NOT_IDENTIFIED = "n.i."
 

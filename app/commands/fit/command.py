@@ -73,25 +73,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         p.add_argument("--out", type=Path, required=True, help="where to write the fitted parameters (JSON)")
         p.add_argument("--figures", type=Path, default=None, help="write figures and tables into this folder")
         add_database_options(p)
-        p.add_argument(
-            "--include-pilot",
-            action="store_true",
-            help=f"with {STUDY_PREFIX}ID: fit the pilot participants (the experimenter's previews) too",
-        )
-        p.add_argument(
-            "--participants",
-            type=participant_ids,
-            default=None,
-            metavar="ID,ID...",
-            help=f"with {STUDY_PREFIX}ID: fit only these of its included participants (default: all)",
-        )
-        p.add_argument(
-            "--progress",
-            type=Path,
-            default=None,
-            metavar="FILE",
-            help="append the fit's progress to FILE, a JSON line per update (the web app's fit jobs read it)",
-        )
+        add_study_options(p)
         module = _module(name)
         module.add_fit_arguments(p)
         p.set_defaults(handler=_reading_sessions(module.run_fit))
@@ -112,6 +94,30 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         module = _module(name)
         module.add_recover_arguments(p)
         p.set_defaults(handler=module.run_recover)
+
+
+def add_study_options(p: argparse.ArgumentParser) -> None:
+    """Whom of a `study:ID` to read (`--include-pilot`, `--participants`) and `--progress`: the options the
+    web app's fit jobs pass, shared by `fit` and `compare`."""
+    p.add_argument(
+        "--include-pilot",
+        action="store_true",
+        help=f"with {STUDY_PREFIX}ID: the pilot participants (the experimenter's previews) too",
+    )
+    p.add_argument(
+        "--participants",
+        type=participant_ids,
+        default=None,
+        metavar="ID,ID...",
+        help=f"with {STUDY_PREFIX}ID: only these of its included participants (default: all)",
+    )
+    p.add_argument(
+        "--progress",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="append the progress to FILE, a JSON line per update (the web app's fit jobs read it)",
+    )
 
 
 def participant_ids(text: str) -> tuple[str, ...]:

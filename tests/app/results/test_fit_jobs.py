@@ -151,7 +151,7 @@ def test_a_fit_child_dies_with_the_thread_that_started_it(tmp_path):
     """The parent-death signal: a killed server takes its fits with it (a child that would live 60 s)."""
     script = (
         "import subprocess, sys, time\n"
-        "from app.results.jobs import _die_with_parent\n"
+        "from app.results.fit_child import _die_with_parent\n"
         "p = subprocess.Popen(['sleep', '60'], preexec_fn=_die_with_parent)\n"
         "print(p.pid, flush=True)\n"
         "time.sleep(60)\n"
