@@ -98,6 +98,7 @@ PARTICIPANT_COLUMNS = (
     "created_at",
     "consented_at",
     "finished_at",
+    "completion_code",  # their own, when the protocol gives one each (`completion.per_participant`)
     "excluded_at",
     "excluded_by",
     "excluded_reason",
@@ -114,6 +115,8 @@ PARTICIPANT_SUMMARY_COLUMNS = (
     "device_verdict",
     "fullscreen_exits",
     "reentries",  # consent agreed again by someone enrolled (a re-roll tried, or a second device)
+    "second_pages",  # the study opened in another tab or browser while a page held it (app.study.runner)
+    "page_takeovers",  # ... and continued there
 )
 EVENT_COLUMNS = ("id", "participant_id", "kind", "step", "created_at", "data")
 HIDDEN_DRAWS = {
@@ -499,6 +502,9 @@ def _event_summary(events: Sequence[Any]) -> dict[str, dict[str, Any]]:
             mine["fullscreen_exits"] = mine.get("fullscreen_exits", 0) + 1
         elif e.kind == "reentry":
             mine["reentries"] = mine.get("reentries", 0) + 1
+        elif e.kind == "page":
+            column = "page_takeovers" if e.data.get("outcome") == "took over" else "second_pages"
+            mine[column] = mine.get(column, 0) + 1
     return out
 
 

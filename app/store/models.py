@@ -15,7 +15,8 @@
 | decisions | step row whose `outcome` is not None | derived from the step row |
 | passive_trials | passive-task trial | `id` is the client's idempotency key; `issued_at`/`received_at`: |
 | | | the server's clock; `draw`: the 128-bit key its stimuli came from |
-| participant_events | device check, fullscreen change, attention answer, debrief note | server-stamped |
+| participant_events | device check, fullscreen change, attention answer, debrief note, re-entry, | |
+| | second page | server-stamped |
 | app_config | setting | e.g. the experimenter token's hash |
 
 Datetimes are timezone-aware UTC in Python on every backend; JSON columns are TEXT holding compact JSON.
@@ -59,8 +60,9 @@ SESSION_KINDS = ("watch", "import", "run", "participant")
 # without the experimenter token; the sessions list shows the lab's unless asked (docs/app.md, Security)
 SESSION_SOURCES = ("lab", "anonymous")
 DECISION_KINDS = ("observe", "classify")
-# participant_events.kind; `reentry`: an entry (consent agreed again) that found the person already enrolled
-EVENT_KINDS = ("device", "fullscreen", "attention", "debrief", "reentry")
+# participant_events.kind; `reentry`: an entry (consent agreed again) that found the person already enrolled;
+# `page`: the study opened in a second tab or browser while another held it, and whether it took over
+EVENT_KINDS = ("device", "fullscreen", "attention", "debrief", "reentry", "page")
 SIDES = passive_log.SIDES
 # fit_jobs: the analyses a job runs (`treasurehunt fit ANALYSIS`) and a job's states (app.store.fit_jobs)
 FIT_ANALYSES = ("passive", "money", "lag", "fog", "robots")  # robots: `treasurehunt compare`, not a fit
@@ -184,6 +186,9 @@ class ParticipantRow(Base):
     recruitment: Mapped[Any] = mapped_column(
         JsonText, nullable=True
     )  # e.g. Prolific's PROLIFIC_PID, STUDY_ID, SESSION_ID
+    # the one page (a tab's load) that may run the study now: its random id, or None (app.study.runner, Pages)
+    live_page: Mapped[str | None] = mapped_column(String(32))
+    completion_code: Mapped[str | None] = mapped_column(String(80))  # their own, when the protocol asks
 
 
 class ParticipantEventRow(Base):

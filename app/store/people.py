@@ -4,11 +4,11 @@ enrolment, progress, exclusion, withdrawal (their data deleted, the record of it
 from __future__ import annotations
 
 import secrets
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import delete, select
+from sqlalchemy import delete, or_, select, update
 from sqlalchemy.orm import Session
 
 from app.store.base import StoreBase, json_value
@@ -159,6 +159,29 @@ class StudiesAndParticipants(StoreBase):
                     return _participant(s.get_one(ParticipantRow, participant_id))
             return None
 
+    def set_live_page(
+        self, participant_id: str, page: str | None, *, if_live: Collection[str | None]
+    ) -> bool:
+        """Make `page` the participant's live page if the live one is among `if_live` (None: no page holds
+        it), in one conditional UPDATE: of two pages claiming at once, one wins. True if it was set."""
+        held = [p for p in if_live if p is not None]
+        condition = ParticipantRow.live_page.in_(held)
+        if None in if_live:
+            condition = or_(condition, ParticipantRow.live_page.is_(None))
+        with self._tx(write=True) as s:
+            stmt = update(ParticipantRow).where(ParticipantRow.id == participant_id, condition)
+            return s.execute(stmt.values(live_page=page)).rowcount == 1
+
+    def set_completion_code(self, participant_id: str, code: str) -> str:
+        """Give the participant `code` as their completion code unless they have one: the one they hold."""
+        with self._tx(write=True) as s:
+            r = s.get(ParticipantRow, participant_id)
+            if r is None:
+                raise UnknownParticipant(participant_id)
+            if r.completion_code is None:
+                r.completion_code = code
+            return r.completion_code
+
     def exclude_participant(self, participant_id: str, *, by: str, reason: str) -> Participant:
         """Mark the participant excluded from analysis (now, by whom, why); their data stay. Excluding
         again keeps the first record."""
@@ -197,7 +220,7 @@ class StudiesAndParticipants(StoreBase):
             # their device checks, attention answers and debrief notes too, and the recruitment service's ids
             s.execute(delete(ParticipantEventRow).where(ParticipantEventRow.participant_id == participant_id))
             r.external_pid = r.group = r.token_hash = r.progress = r.recruitment = None
-            r.last_seen_at = None
+            r.last_seen_at = r.live_page = None
             r.deleted_at, r.deleted_by, r.deleted_reason = utcnow(), by, reason
             return _participant(r)
 
@@ -267,6 +290,8 @@ def _participant(r: ParticipantRow) -> Participant:
         deleted_reason=r.deleted_reason,
         pilot=bool(r.pilot),
         recruitment=r.recruitment,
+        live_page=r.live_page,
+        completion_code=r.completion_code,
     )
 
 

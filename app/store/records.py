@@ -135,6 +135,8 @@ class Participant:
     deleted_reason: str | None = None
     pilot: bool = False
     recruitment: Any = None  # {"PROLIFIC_PID": ..., "STUDY_ID": ..., "SESSION_ID": ...}: never exported
+    live_page: str | None = None  # the one page that may run the study now (app.study.runner, Pages)
+    completion_code: str | None = None  # their own, when the protocol asks for one each
 
     @property
     def excluded(self) -> bool:

@@ -4,6 +4,7 @@
 |---|---|---|
 | `StudyClosed` | no such study, or it is closed to new participants | 403 |
 | `Refused` | this entry cannot go on: a recruitment id that took part, an excluded or deleted one | 409 |
+| `OpenElsewhere` | another page (tab, browser) runs the participant's study: this one may take over | 409 |
 | `NotCurrent` | the page sent something for a step or trial that is not the participant's current one | 409 |
 | `TooEarly` | the page moved on before the server's minimum time for the item (`wait_ms`: how long) | 425 |
 | `InvalidInput` | what the page sent cannot be taken (no consent, an option out of range, ...) | 422 |
@@ -20,6 +21,10 @@ class StudyClosed(Exception):
 
 class Refused(Exception):
     """This entry cannot go on (a recruitment id that has taken part, an excluded participant)."""
+
+
+class OpenElsewhere(Exception):
+    """Another page (a tab, a browser) holds the participant's study (app.study.runner, Pages)."""
 
 
 class NotCurrent(ValueError):

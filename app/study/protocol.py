@@ -20,13 +20,18 @@
                        {"condition": "fog"}], "feedback": false,
         "start_region": "anywhere" | "fixed" | {"box_m": [x0, y0, x1, y1], "theta_deg": [-180, 180]}}],
      "end_text": "...",
-     "completion": {"code": "C1A2B3", "redirect_url": "https://app.prolific.com/submissions/complete?cc={code}"}}
+     "completion": {"code": "C1A2B3", "redirect_url": "https://app.prolific.com/submissions/complete?cc={code}",
+                    "per_participant": false}}
 
 More step kinds: `device`, `attention`, `debrief`. Each kind is a module, `app/study/steps/<kind>.py`, that
 holds its fields, what the page is shown at it and what the page may send (app.study.steps.base), listed in
 `app/study/steps/registry.py`; the page's side is `static/js/steps/<kind>.js`. `completion.redirect_url`:
-app.study.steps.done. A step's `scenario` is a shipped scenario's name or alias (never a path: a protocol
-comes from a browser and runs on the server). Any error is a `ProtocolError` naming the file and the field
+app.study.steps.done. `completion.per_participant`: each participant who finishes is shown a code of their
+own (`code`, then "-" and 10 random letters and digits, ~50 bits: a code cannot be guessed or shared), the
+same at every reload, stored with them and listed in the export's participants.csv (`completion_code`) to
+check submissions against; a service that takes one code for all (Prolific's redirect) needs it off.
+A step's `scenario` is a shipped scenario's name or alias (never a path: a protocol comes from a browser
+and runs on the server). Any error is a `ProtocolError` naming the file and the field
 (`steps.3.trials: ...`), never quoting the file's content.
 
 `name` is the experimenter's (the protocol's own title, which may state the hypothesis): participants never
@@ -78,6 +83,7 @@ class Group(Model):
 
 class Completion(Model):
     code: str | None = Field(default=None, pattern=r"^[A-Za-z0-9_-]{1,64}$")
+    per_participant: bool = False  # each participant their own code: `code` (if any), "-", 10 random letters
     redirect_url: str | None = Field(default=None, max_length=2000)
 
     @model_validator(mode="after")

@@ -38,6 +38,14 @@ browser resumes (a new token; the old browser's is void) or is refused (`Refused
 participant, and the attempt is stored as their `reentry` event: how it was known, whether the pid and
 PROLIFIC_PID it brought were none, the same, a variant or another id (never the ids: events are
 exported), and what happened.
+Pages (one live page per participant): each load of the study's page draws a page id (128 random bits,
+hex) and sends it with every request. The participant's `live_page` is the one page the server serves:
+`claim_page` at a load makes it the live one when no page holds it, it is this page's, or it is the page
+this tab showed before (a reload: the page says which); otherwise the load is refused (`OpenElsewhere`,
+stored as a `page` event) until the person clicks to continue there (`takeover`, stored too). Every other
+request of a page that is not the live one is refused (`check_page`), so a trial is only ever issued to and
+answered from the page the person chose; a closing page gives it up (`release_page`). A client that never
+sends a page id (a script) is the page None.
 The balanced assignment counts, per group, the participants who finished or whose progress changed within
 the protocol's `assignment_timeout_s`, leaving out excluded and deleted ones: an entry abandoned at its
 first step stops counting once that time has passed.
@@ -47,6 +55,7 @@ from __future__ import annotations
 
 import hashlib
 import random
+import re
 import secrets
 import threading
 import time
@@ -56,7 +65,7 @@ from typing import Any, Literal
 
 from app.store import Participant, Store, UnknownStudy, normalise_pid
 from app.study.draws import new_secret
-from app.study.errors import InvalidInput, NotCurrent, Refused, StudyClosed
+from app.study.errors import InvalidInput, NotCurrent, OpenElsewhere, Refused, StudyClosed
 from app.study.progress import Progress
 from app.study.protocol import Protocol, parse_protocol
 from app.study.steps import active, attention, debrief, device, done, passive
@@ -66,6 +75,14 @@ from app.study.steps.done import RECRUITMENT_PARAMS
 from app.study.steps.registry import KINDS
 
 __all__ = ["CRASH_END_REASON", "ActiveTrialSpec", "NotCurrent", "Refused", "StudyClosed", "StudyRunner"]
+
+
+PAGE_ID = re.compile(r"^[0-9a-f]{32}$")  # a page load's id: 128 random bits, hex (module docstring: Pages)
+OPEN_ELSEWHERE = (
+    "This study is open in another tab or window. Continue there, or continue here: the other one stops."
+)
+COMPLETION_ALPHABET = "ABCDEFGHJKLMNPQRSTUVWXYZ23456789"  # no 0/O, 1/I: the code is typed by hand
+COMPLETION_CODE_CHARS = 10  # 50 bits: no one guesses another's
 
 
 def _now_ms() -> float:
@@ -82,6 +99,12 @@ def _compared(brought: str | None, own: str | None) -> Literal["none", "same", "
     if normalise_pid(brought) == normalise_pid(own):
         return "variant"
     return "other"
+
+
+def _completion_code(prefix: str | None) -> str:
+    """A participant's own completion code: `prefix-` (the protocol's `code`, if any) and random letters."""
+    drawn = "".join(secrets.choice(COMPLETION_ALPHABET) for _ in range(COMPLETION_CODE_CHARS))
+    return f"{prefix}-{drawn}" if prefix else drawn
 
 
 def token_hash(token: str) -> str:
@@ -309,6 +332,44 @@ class StudyRunner:
             if handled is not None and handled.progress is not None:
                 self._save(ctx, handled.progress, handled.rows)
 
+    # -- the live page (module docstring: Pages) ------------------------------------------------------------
+
+    def claim_page(
+        self,
+        participant: Participant,
+        page: str | None,
+        *,
+        previous: str | None = None,
+        takeover: bool = False,
+    ) -> None:
+        """The page `page` loaded (None: a client without page ids); `previous`: the page this tab showed
+        before it (a reload); `takeover`: the person chose to continue here. Raises `OpenElsewhere` when
+        another page holds the study and this one may not take it."""
+        for name, value in (("page", page), ("previous", previous)):
+            if value is not None and not PAGE_ID.fullmatch(value):
+                raise InvalidInput(f"{name} must be 32 hexadecimal digits (a page's id), got {value[:40]!r}")
+        live = self._store.get_participant(participant.id).live_page
+        step = Progress.from_json(participant.progress).step if participant.progress is not None else None
+        allowed = {live} if takeover else {None, page, previous}
+        if self._store.set_live_page(participant.id, page, if_live=allowed):
+            if live not in (None, page, previous):  # the person chose this page over a live one
+                self._store.add_participant_event(participant.id, "page", {"outcome": "took over"}, step=step)
+            return
+        self._store.add_participant_event(participant.id, "page", {"outcome": "refused"}, step=step)
+        raise OpenElsewhere(OPEN_ELSEWHERE)
+
+    @staticmethod
+    def check_page(participant: Participant, page: str | None) -> None:
+        """Refuse (`OpenElsewhere`) a request of a page that is not the participant's live one."""
+        if (page or None) != participant.live_page:
+            raise OpenElsewhere(OPEN_ELSEWHERE)
+
+    def release_page(self, participant: Participant, page: str) -> bool:
+        """The page `page` closed: no page holds the study now, if it was the live one (True then)."""
+        return PAGE_ID.fullmatch(page) is not None and self._store.set_live_page(
+            participant.id, None, if_live={page}
+        )
+
     def view(self, participant: Participant) -> dict[str, Any]:
         ctx = self._context(participant)
         protocol, i = ctx.protocol, ctx.progress.step
@@ -321,6 +382,10 @@ class StudyRunner:
         if i >= len(protocol.steps):
             completion = protocol.completion
             code, url = (completion.code, completion.redirect_url) if completion else (None, None)
+            if completion is not None and completion.per_participant:
+                code = ctx.participant.completion_code or self._store.set_completion_code(
+                    ctx.participant.id, _completion_code(completion.code)
+                )
             return base | done.view(ctx.participant, protocol.end_text, code, url)
         step = protocol.steps[i]
         return base | KINDS[step.kind].view(ctx, step)

@@ -10,6 +10,7 @@
 | `UploadsDep` | uploaded scenarios and parameter files (`app.web.uploads.Uploads`) | at start |
 | `SettingsDep` | the settings the app was created with (app.web.settings) | at creation |
 | `ParticipantDep` | the participant whose session cookie the request carries (the path's study) | request |
+| `LiveParticipantDep` | idem, from their live page only (`X-Study-Page`; a websocket's `?page=`) | request |
 
 Each takes the `HTTPConnection`, so that websocket routes can use them too. `participant_of` is the
 participant check itself: a websocket route calls it after its Origin check, to close with 4000 + the
@@ -27,6 +28,7 @@ from app.live.hunts import Hunts
 from app.live.manager import RunManager
 from app.store import Participant, Store
 from app.study.runner import StudyRunner
+from app.web.errors import PAGE_HEADER
 from app.web.settings import Settings
 from app.web.uploads import Uploads
 
@@ -85,6 +87,23 @@ def current_participant(conn: HTTPConnection, study_id: str) -> Participant:
     return participant_of(conn, study_id, get_runner(conn))
 
 
+def page_of(conn: HTTPConnection) -> str | None:
+    """The participant page's id a request carries: its `X-Study-Page` header (a websocket, which a
+    browser cannot give headers: its `page` query parameter); None when it carries none."""
+    return conn.headers.get(PAGE_HEADER) or conn.query_params.get("page") or None
+
+
+def live_participant_of(conn: HTTPConnection, study_id: str, runner: StudyRunner) -> Participant:
+    """`participant_of`, refused (409, `OpenElsewhere`) unless the request comes from their live page."""
+    participant = participant_of(conn, study_id, runner)
+    runner.check_page(participant, page_of(conn))
+    return participant
+
+
+def current_live_participant(conn: HTTPConnection, study_id: str) -> Participant:
+    return live_participant_of(conn, study_id, get_runner(conn))
+
+
 StoreDep = Annotated[Store, Depends(get_store)]
 RunnerDep = Annotated[StudyRunner, Depends(get_runner)]
 HuntsDep = Annotated[Hunts, Depends(get_hunts)]
@@ -92,3 +111,4 @@ RunsDep = Annotated[RunManager, Depends(get_runs)]
 UploadsDep = Annotated[Uploads, Depends(get_uploads)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 ParticipantDep = Annotated[Participant, Depends(current_participant)]
+LiveParticipantDep = Annotated[Participant, Depends(current_live_participant)]

@@ -9,6 +9,7 @@
 |  |  | characters, at most `MAX_VALIDATION_ERRORS` of them |
 | `StudyClosed` | 403 | `detail`: the runner's sentence |
 | `NotCurrent`, `Refused` | 409 | idem (the page shows a `Refused` sentence as it is) |
+| `OpenElsewhere` | 409 | idem; `X-Study-Page: elsewhere` (another page runs the study: app.study.runner) |
 | `TooEarly` | 425 | idem; `Retry-After` (s, rounded up) and `Retry-After-Ms` |
 | `InvalidInput` | 422 | idem |
 | `HuntsUnavailable` | 503 | idem; `Retry-After: 5` |
@@ -30,9 +31,10 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 
 from app.live.hunts import HuntsUnavailable
-from app.study.errors import InvalidInput, NotCurrent, Refused, StudyClosed, TooEarly
+from app.study.errors import InvalidInput, NotCurrent, OpenElsewhere, Refused, StudyClosed, TooEarly
 
 log = logging.getLogger("treasurehunt.web")
+PAGE_HEADER = "X-Study-Page"  # a participant page's id on each request; on a refusal, `elsewhere`
 
 
 class Error(BaseModel):
@@ -50,6 +52,7 @@ STATUS: dict[type[Exception], int] = {
     StudyClosed: 403,
     NotCurrent: 409,
     Refused: 409,
+    OpenElsewhere: 409,
     TooEarly: 425,
     InvalidInput: 422,
     HuntsUnavailable: 503,
@@ -61,6 +64,8 @@ def _headers(exc: Exception) -> dict[str, str] | None:
         return {"Retry-After": str(max(1, -(-exc.wait_ms // 1000))), "Retry-After-Ms": str(exc.wait_ms)}
     if isinstance(exc, HuntsUnavailable):
         return {"Retry-After": "5"}
+    if isinstance(exc, OpenElsewhere):
+        return {PAGE_HEADER: "elsewhere"}  # the page tells this refusal from the other 409s by it
     return None
 
 

@@ -10,7 +10,10 @@ another study's (app.web.deps, `ParticipantDep`).
 | `GET /api/study/{id}` | name, open or closed, the consent text; `entered` if this browser holds a session |
 | `POST /api/study/{id}/enter` | `{pid, consent: true, recruitment, pilot}`: enrol (nothing is stored |
 |   | before), set the cookie; `pilot` (the experimenter's preview) needs the token |
-| `POST /api/study/{id}/resume` | the page (re)loaded: interrupted trials are kept and repeated/skipped |
+| `POST /api/study/{id}/resume` | `{previous, takeover}`: the page (re)loaded: it becomes the live page |
+|   | (below) or is refused; interrupted trials are kept and repeated/skipped |
+| `GET /api/study/{id}/page` | `{live}`: whether the page asking is the live one |
+| `POST /api/study/{id}/page/release` | `{page}`: the page closes (a keepalive fetch at `pagehide`) |
 | `GET /api/study/{id}/view` | what to show now (runner.view): the current step kind's view |
 | `POST /api/study/{id}/advance` | `{step, trial}`: done with a step (instructions) or an item (training) |
 | `POST /api/study/{id}/<action>` | what the page sends at a step: one route per action of a step kind |
@@ -20,6 +23,12 @@ another study's (app.web.deps, `ParticipantDep`).
 | `POST /api/study/{id}/active/start` | start (or rejoin) the current hunt |
 | `WS /ws/study/{id}` | keys, test decisions, `view_ready` (the view drew: the clock starts) in; HUD out |
 | `WS /ws/study/{id}/viser` | the first-person view (the viser relay, bound to this participant) |
+
+One live page per participant (app.study.runner, Pages): the page sends its id (`X-Study-Page`; the
+websockets `?page=`) with every request, and every route below `/resume` answers only the live page: 409
+with `X-Study-Page: elsewhere` otherwise, and the page offers to continue there. An entry from another
+browser by the recruitment id takes over (the old browser's session ends with it); one from this browser
+while another of its tabs runs is refused like a second tab.
 
 An entry by someone already enrolled — this browser holds their cookie (whatever pid it brings), or their
 recruitment id (`PROLIFIC_PID`, else `pid`; normalised) is the study's — resumes them or is refused, never
@@ -38,21 +47,24 @@ import inspect
 import math
 from collections.abc import Awaitable, Callable
 from typing import Annotated, Any, Literal
+from urllib.parse import quote
 
 import anyio
 from fastapi import APIRouter, HTTPException, Request, Response, WebSocket
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import HTMLResponse
+from fastapi.responses import HTMLResponse, JSONResponse
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, create_model
 from starlette.websockets import WebSocketDisconnect
 
 from app.live.hunts import HuntsUnavailable
+from app.study.errors import OpenElsewhere
 from app.study.steps.base import Action, AdvanceIn, In
 from app.study.steps.consent import ConsentStep
 from app.study.steps.registry import ACTIONS, PAGE_MODULES, View
 from app.web.auth import is_admin
 from app.web.deps import (
     HuntsDep,
+    LiveParticipantDep,
     ParticipantDep,
     RunnerDep,
     SettingsDep,
@@ -60,14 +72,19 @@ from app.web.deps import (
     cookie_name,
     get_hunts,
     get_runner,
-    participant_of,
+    live_participant_of,
+    page_of,
 )
-from app.web.errors import ERROR_RESPONSES
+from app.web.errors import ERROR_RESPONSES, refusal
 from app.web.origin import refuse_cross_origin
 
 router = APIRouter(responses=ERROR_RESPONSES)
 MAX_WS_MESSAGE_BYTES = 1000
 KEYS_MIN_INTERVAL_S = 0.02  # a hunt socket passes at most 50 key states a second (the page sends ~10)
+# A passive answer waits in the browser's queue until stored, and the next page of the browser to load (a
+# reload, another tab) delivers it: it is taken from any page, and counts only for the trial issued to the
+# live page if that trial is still current (a takeover interrupts it first: app.study.steps.passive)
+ANY_PAGE_ACTIONS = frozenset({"passive/answer"})
 STEP_MODULES_MARK = "<!--STEP MODULES-->"  # in static/study.html: the step kinds' page modules go here
 
 
@@ -78,6 +95,19 @@ class EnterIn(In):
     recruitment: dict[Literal["PROLIFIC_PID", "STUDY_ID", "SESSION_ID"], str] | None = Field(
         default=None, max_length=3
     )
+
+
+class ResumeIn(In):
+    previous: str | None = Field(default=None, max_length=40)  # the page this tab showed before: a reload
+    takeover: bool = False  # the person chose to continue here, where another page held the study
+
+
+class ReleaseIn(In):
+    page: str = Field(max_length=40)
+
+
+class PageOut(BaseModel):
+    live: bool  # the page asking is the one the server serves
 
 
 class FullscreenIn(In):
@@ -195,15 +225,27 @@ async def study_info(request: Request, store: StoreDep, runner: RunnerDep, study
 @router.post("/api/study/{study_id}/enter", response_model=View)
 async def enter(
     request: Request, response: Response, runner: RunnerDep, hunts: HuntsDep, study_id: str, body: EnterIn
-) -> dict[str, Any]:
+) -> Any:
     if body.pilot and not is_admin(request):
         raise HTTPException(403, "pilot mode is the experimenter's: log in at /admin first")
     held = request.cookies.get(cookie_name(study_id))  # this browser's session: it resumes, whatever pid
+    held_by = await run_in_threadpool(runner.participant_for_token, held)
     participant, token = await run_in_threadpool(
         lambda: runner.enter(
             study_id, body.pid, body.consent, pilot=body.pilot, recruitment=body.recruitment, token=held
         )
     )
+    # another browser's entry (by the recruitment id) takes over: that browser's session has just ended;
+    # this browser's, while another of its tabs runs the study, is a second tab
+    takeover = held_by is None or held_by.id != participant.id
+    try:
+        await run_in_threadpool(lambda: runner.claim_page(participant, page_of(request), takeover=takeover))
+    except OpenElsewhere as exc:
+        response = await refusal(request, exc)  # the cookie below still goes: it is this browser's
+    else:
+        # someone enrolled entering again resumes: what a reload interrupts, their other browser interrupted
+        await run_in_threadpool(lambda: runner.resume(participant, stop_active=hunts.stop))
+        response = JSONResponse(await run_in_threadpool(runner.view, participant))
     response.set_cookie(
         cookie_name(study_id),
         token,
@@ -212,24 +254,44 @@ async def enter(
         secure=request.url.scheme == "https",
         max_age=60 * 60 * 24 * 30,
     )
-    # someone enrolled entering again resumes: what a reload interrupts, their other browser interrupted
-    await run_in_threadpool(lambda: runner.resume(participant, stop_active=hunts.stop))
-    return await run_in_threadpool(runner.view, participant)
+    return response
 
 
 @router.post("/api/study/{study_id}/resume", response_model=View)
-async def resume(participant: ParticipantDep, runner: RunnerDep, hunts: HuntsDep) -> dict[str, Any]:
+async def resume(
+    request: Request,
+    participant: ParticipantDep,
+    runner: RunnerDep,
+    hunts: HuntsDep,
+    body: ResumeIn | None = None,
+) -> dict[str, Any]:
+    body = body or ResumeIn()
+    page = page_of(request)
+    await run_in_threadpool(
+        lambda: runner.claim_page(participant, page, previous=body.previous, takeover=body.takeover)
+    )
     await run_in_threadpool(lambda: runner.resume(participant, stop_active=hunts.stop))
     return await run_in_threadpool(runner.view, participant)
 
 
+@router.get("/api/study/{study_id}/page", response_model=PageOut)
+async def page_state(request: Request, participant: ParticipantDep) -> dict[str, Any]:
+    return {"live": (page_of(request) or None) == participant.live_page}
+
+
+@router.post("/api/study/{study_id}/page/release", status_code=204, response_class=Response)
+async def page_release(participant: ParticipantDep, runner: RunnerDep, body: ReleaseIn) -> Response:
+    await run_in_threadpool(runner.release_page, participant, body.page)
+    return Response(status_code=204)
+
+
 @router.get("/api/study/{study_id}/view", response_model=View)
-async def view(participant: ParticipantDep, runner: RunnerDep) -> dict[str, Any]:
+async def view(participant: LiveParticipantDep, runner: RunnerDep) -> dict[str, Any]:
     return await run_in_threadpool(runner.view, participant)
 
 
 @router.post("/api/study/{study_id}/advance", response_model=View)
-async def advance(participant: ParticipantDep, runner: RunnerDep, body: AdvanceIn) -> dict[str, Any]:
+async def advance(participant: LiveParticipantDep, runner: RunnerDep, body: AdvanceIn) -> dict[str, Any]:
     await run_in_threadpool(runner.advance, participant, body.step, body.trial)
     return await run_in_threadpool(runner.view, participant)
 
@@ -238,9 +300,17 @@ def _action_route(action: Action[Any]) -> Callable[..., Awaitable[dict[str, Any]
     """The route of a step kind's action: its request model as the body, the kind's handler behind it."""
 
     async def endpoint(
+        participant: LiveParticipantDep, runner: RunnerDep, body: In | None = None
+    ) -> dict[str, Any]:
+        return await run_in_threadpool(runner.act, participant, action, body)
+
+    async def any_page(
         participant: ParticipantDep, runner: RunnerDep, body: In | None = None
     ) -> dict[str, Any]:
         return await run_in_threadpool(runner.act, participant, action, body)
+
+    if action.path in ANY_PAGE_ACTIONS:
+        endpoint = any_page
 
     signature = inspect.signature(endpoint)
     parameters = [p for p in signature.parameters.values() if p.name != "body"]
@@ -271,7 +341,7 @@ for _action in ACTIONS.values():
 
 @router.post("/api/study/{study_id}/fullscreen", status_code=204, response_class=Response)
 async def fullscreen(
-    participant: ParticipantDep, runner: RunnerDep, hunts: HuntsDep, body: FullscreenIn
+    participant: LiveParticipantDep, runner: RunnerDep, hunts: HuntsDep, body: FullscreenIn
 ) -> Response:
     """A fullscreen change the page saw; stored with the server's time (and the hunt's, if one runs)."""
     hunt_t_s = await run_in_threadpool(hunts.t_s, participant.id)
@@ -281,11 +351,13 @@ async def fullscreen(
 
 @router.post("/api/study/{study_id}/active/start", response_model=HuntStartOut)
 async def active_start(
-    participant: ParticipantDep, runner: RunnerDep, hunts: HuntsDep, study_id: str
+    request: Request, participant: LiveParticipantDep, runner: RunnerDep, hunts: HuntsDep, study_id: str
 ) -> dict[str, Any]:
     spec = await run_in_threadpool(runner.active_trial, participant)
     hud = await run_in_threadpool(hunts.start, spec)  # no worker to take it: 503 (app.web.errors)
-    return {"viser_path": f"/ws/study/{study_id}/viser", "hud": hud}
+    page = page_of(request)
+    viser_path = f"/ws/study/{study_id}/viser" + (f"?page={quote(page)}" if page else "")
+    return {"viser_path": viser_path, "hud": hud}
 
 
 @router.websocket("/ws/study/{study_id}")
@@ -295,10 +367,14 @@ async def hunt_socket(
     if await refuse_cross_origin(websocket, settings.allowed_origins):
         return
     try:
-        participant = await run_in_threadpool(participant_of, websocket, study_id, runner)
+        participant = await run_in_threadpool(live_participant_of, websocket, study_id, runner)
     except HTTPException as exc:
         await websocket.accept()
         await websocket.close(code=4000 + exc.status_code, reason=exc.detail[:120])
+        return
+    except OpenElsewhere as exc:
+        await websocket.accept()
+        await websocket.close(code=4409, reason=str(exc)[:120])
         return
     first = hunts.hud(participant.id)
     if first is None:
@@ -419,8 +495,8 @@ async def resolve_participant_view(study_id: str, websocket: WebSocket) -> tuple
     from app.live.participants import BIND_HEADER
 
     try:
-        participant = await run_in_threadpool(participant_of, websocket, study_id, get_runner(websocket))
-    except HTTPException:
+        participant = await run_in_threadpool(live_participant_of, websocket, study_id, get_runner(websocket))
+    except (HTTPException, OpenElsewhere):
         return None
     try:
         port, nonce = await run_in_threadpool(get_hunts(websocket).view_target, participant.id)

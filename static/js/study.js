@@ -4,6 +4,10 @@
 // Passive answers wait in an IndexedDB queue until the server acknowledges them, and are re-sent after a
 // network failure or a reload (the server stores a trial id once). When the server goes away (a crash, a
 // restart) the page waits for it and carries on by itself (recover), no reload needed.
+// One live page (app/study/runner.py, Pages): each load draws its id (PAGE) and sends it with every request;
+// the server serves only the live page, and any other is told the study is open elsewhere (elsewhere) and
+// takes over only when the person clicks. A reload is the same tab: it names the page it replaces
+// (sessionStorage), unless that page still answers on the tabs' channel (a duplicated tab copies it).
 "use strict";
 
 const STUDY = decodeURIComponent(location.pathname.split("/")[2] || "");
@@ -11,6 +15,68 @@ const API = `/api/study/${encodeURIComponent(STUDY)}`;
 const WS_BASE = `${location.protocol === "https:" ? "wss" : "ws"}://${location.host}`;
 const screen = document.getElementById("screen");
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+const never = () => new Promise(() => {});  // what a flow awaits when this page no longer runs the study
+
+// -- the live page --------------------------------------------------------------------------------------
+const PAGE = Array.from(crypto.getRandomValues(new Uint8Array(16)), (b) => b.toString(16).padStart(2, "0")).join("");
+const PAGE_KEY = `treasurehunt:${STUDY}:page`, TAKEOVER_KEY = `treasurehunt:${STUDY}:takeover`;
+const PREVIOUS_PAGE = sessionStorage.getItem(PAGE_KEY);
+sessionStorage.setItem(PAGE_KEY, PAGE);
+const tabs = typeof BroadcastChannel === "undefined" ? null : new BroadcastChannel(`treasurehunt:${STUDY}`);
+let gone = false;  // another page runs the study now
+if (tabs) {
+  tabs.onmessage = (ev) => {
+    const m = ev.data || {};
+    if (m.ask === PAGE) tabs.postMessage({ alive: PAGE });
+    if (m.took && m.took !== PAGE) checkLive();  // another tab of this browser took over
+  };
+}
+function previousIfGone() {
+  // the page this tab showed before (a reload), unless it still runs in another tab (a duplicated tab)
+  if (!PREVIOUS_PAGE || !tabs) return Promise.resolve(PREVIOUS_PAGE);
+  return new Promise((resolve) => {
+    const timer = setTimeout(() => { tabs.removeEventListener("message", on); resolve(PREVIOUS_PAGE); }, 250);
+    function on(ev) { if (ev.data && ev.data.alive === PREVIOUS_PAGE) { clearTimeout(timer); tabs.removeEventListener("message", on); resolve(null); } }
+    tabs.addEventListener("message", on);
+    tabs.postMessage({ ask: PREVIOUS_PAGE });
+  });
+}
+function elsewhere() {
+  // another page runs the study: stop here (the flows that got this far wait forever) and offer to continue
+  if (gone) return;
+  gone = true;
+  const iframe = document.getElementById("view");
+  if (iframe) iframe.src = "about:blank";  // this page's view of a hunt: closed
+  const here = el("button", { className: "primary", type: "button", textContent: "Continue here", id: "continue-here" });
+  here.addEventListener("click", () => { sessionStorage.setItem(TAKEOVER_KEY, "1"); location.reload(); });
+  show(el("h1", { textContent: "This study is open in another tab or window" }),
+    el("p", { className: "text", id: "elsewhere", textContent: "Please continue there." }),
+    el("p", { className: "muted", textContent: "If you closed it, or would rather continue here, click below: the other one stops." }),
+    el("p", {}, here));
+}
+async function checkLive() {
+  if (gone) return;
+  try {
+    const state = await fetch(`${API}/page`, { headers: { "X-Study-Page": PAGE }, credentials: "same-origin" });
+    if (state.ok && !(await state.json()).live) elsewhere();
+  } catch (e) { /* the server is away: the next request finds out */ }
+}
+// a page the person comes back to asks whether it still runs the study (another browser may have taken it)
+document.addEventListener("visibilitychange", () => { if (document.visibilityState === "visible") checkLive(); });
+// a page that closes (or reloads) gives the study up, so that the next page of this browser runs it at once
+window.addEventListener("pagehide", () => {
+  if (gone) return;
+  fetch(`${API}/page/release`, { method: "POST", keepalive: true, credentials: "same-origin",
+    headers: { "Content-Type": "application/json" }, body: JSON.stringify({ page: PAGE }) }).catch(() => {});
+});
+// a trial is drawn only while someone can see this page
+function whenVisible() {
+  if (document.visibilityState === "visible") return Promise.resolve();
+  return new Promise((resolve) => {
+    const on = () => { if (document.visibilityState === "visible") { document.removeEventListener("visibilitychange", on); resolve(); } };
+    document.addEventListener("visibilitychange", on);
+  });
+}
 
 // -- the answer queue (IndexedDB; localStorage when IndexedDB is unavailable) ----------------------------
 const queue = (() => {
@@ -55,13 +121,20 @@ const queue = (() => {
 })();
 
 async function api(path, body, method) {
+  if (gone) return never();
+  const headers = { "X-Study-Page": PAGE };
+  if (body !== undefined) headers["Content-Type"] = "application/json";
   const r = await fetch(API + path, {
     method: method || (body === undefined ? "GET" : "POST"),
-    headers: body === undefined ? {} : { "Content-Type": "application/json" },
+    headers,
     body: body === undefined ? undefined : JSON.stringify(body),
     credentials: "same-origin",
   });
   const data = await r.json().catch(() => ({}));
+  if (r.status === 409 && r.headers.get("X-Study-Page") === "elsewhere") {
+    elsewhere();  // the server's sentence says what the page's title does
+    return never();
+  }
   if (!r.ok) {
     const e = new Error(data.detail || r.statusText);
     e.status = r.status;
@@ -152,7 +225,7 @@ async function recover() {
   for (let attempt = 0; ; attempt++) {
     try {
       await flushQueue();
-      const view = await api("/resume", {});
+      const view = await api("/resume", { previous: PAGE });
       recovering = false;
       return render(view);
     } catch (e) {
@@ -164,7 +237,8 @@ async function recover() {
     }
   }
 }
-window.addEventListener("unhandledrejection", (ev) => { ev.preventDefault(); recover(); });
+// (a page's own error lands here too: said on the console, where a developer looks first)
+window.addEventListener("unhandledrejection", (ev) => { ev.preventDefault(); console.error(ev.reason); recover(); });
 
 // -- entering ------------------------------------------------------------------------------------------
 async function main() {
@@ -174,7 +248,11 @@ async function main() {
   setStudyName(info.name);
   if (info.entered) {
     await flushQueue();
-    return render(await api("/resume", {}));
+    const takeover = sessionStorage.getItem(TAKEOVER_KEY) === "1";  // "Continue here" was clicked
+    sessionStorage.removeItem(TAKEOVER_KEY);
+    const view = await api("/resume", { previous: await previousIfGone(), takeover });
+    if (takeover && tabs) tabs.postMessage({ took: PAGE });
+    return render(view);
   }
   const query = new URLSearchParams(location.search);
   const pilot = query.get("pilot") === "1" && info.experimenter;  // the experimenter's preview, marked pilot

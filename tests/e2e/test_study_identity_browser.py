@@ -52,13 +52,18 @@ def test_a_consent_page_restored_by_back_after_agreeing_elsewhere_asks_the_serve
     wait_screen(second, "Press Space")
     # Back/Forward restoring the first tab from the browser's memory (the back/forward cache) shows it as it
     # was: consent. This headless Chromium keeps no page there, so the test sends the event it would.
+    # The server knows this person agreed: no consent again; the other tab runs the study, so this one
+    # says so (one live page: tests/e2e/test_study_tabs_browser.py).
     first.evaluate("window.dispatchEvent(new PageTransitionEvent('pageshow', { persisted: true }))")
-    wait_screen(first, "Press Space")
+    wait_screen(first, "This study is open in another tab or window")
     assert first.query_selector("#agree") is None
     # and a Back that loads the page again asks the server too (its API answers are never cached)
     first.goto(app_server.url + "/static/css/app.css")
     first.go_back()
-    wait_screen(first, "Press Space")
+    wait_screen(first, "This study is open in another tab or window")
     assert first.query_selector("#agree") is None
+    second.close()  # the other tab closes: this one runs the study where the person was, without asking
+    first.reload()
+    wait_screen(first, "Press Space")
     assert len(participants(app_server)) == 1
     context.close()

@@ -152,7 +152,7 @@ window.STEPS = window.STEPS || {};
     }
     let dropped = false;  // the socket broke (network or server gone): a hunt found gone then was not ended by time
     function connect() {
-      ws = new WebSocket(`${WS_BASE}/ws/study/${encodeURIComponent(STUDY)}`);
+      ws = new WebSocket(`${WS_BASE}/ws/study/${encodeURIComponent(STUDY)}?page=${PAGE}`);  // the live page (study.js)
       ws.onmessage = (ev) => { const m = JSON.parse(ev.data); if (m.type === "hud") { dropped = false; showHud(m); } };
       ws.onopen = () => { sentKeys = ""; sendKeys(); if (viewReady) send({ type: "view_ready" }); };
       ws.onclose = (ev) => {

@@ -1,5 +1,6 @@
 // Step `passive` (app/study/steps/passive.py): pick the treasure of two stimuli, against the clock.
 // Needs from the view: phase, deadline_ms, cues (each cue's name and values, to draw the stimuli).
+// The next trial is asked for only while the page is visible (whenVisible, study.js).
 // Per trial: POST /passive/next gives {id, trial, n_trials, left, right, deadline_ms, feedback} (never the
 // correct side); the answer {id, response, rt_ms, timed_out} waits in the answer queue (study.js) until
 // POST /passive/answer acknowledges it ({correct} only with feedback). After the step's last trial: GET /view.
@@ -104,9 +105,12 @@ window.STEPS = window.STEPS || {};
         el("span", { className: "muted", textContent: `   (or click) · ${view.deadline_ms / 1000} s per trial · ` }), counter),
       canvas, feedback, pending);
     for (;;) {
+      // a trial is issued only to a page someone sees (a hidden tab's trial would time out unseen)
+      await whenVisible();
       // the fixation cross comes first: the server's clock runs from issuing the trial, so it is drawn at once
       fixation(canvas);
       await sleep(500);
+      if (document.visibilityState !== "visible") continue;
       let trial;
       try { trial = await api("/passive/next", {}); }
       catch (e) { if (e.status === 409) break; pending.textContent = "Connection lost, retrying…"; await sleep(1000); continue; }
