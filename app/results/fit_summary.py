@@ -240,13 +240,26 @@ def _passive(doc: Mapping[str, Any], docs) -> dict[str, Any]:
     ]  # fmt: skip
     rt, notes = doc.get("rt"), list(doc.get("notes", []))
     if rt:
-        p = rt.get("params", {})
+        at = {p.get("deadline_ms"): p for p in rt.get("params", []) if isinstance(p, Mapping)}
+        check = {g.get("deadline_ms"): g for g in rt.get("goodness", []) if isinstance(g, Mapping)}
+        censored: dict[Any, int] = {}
+        for p in rt.get("participants", []):
+            censored[p.get("level")] = censored.get(p.get("level"), 0) + int(p.get("n_censored") or 0)
+        rows = []
+        for lv in rt.get("levels", []):
+            p, g = at.get(lv.get("deadline_ms"), {}), check.get(lv.get("deadline_ms"), {})
+            fit = None if g.get("ks_d") is None else f"D {g['ks_d']:.3f}" + (" poor" if g.get("poor") else "")
+            rows.append([lv.get("level"), lv.get("best_heuristic"), p.get("t0_ms"), p.get("ms_per_feature"),
+                         p.get("sd_ms"), censored.get(lv.get("level"), 0), fit])  # fmt: skip
+        forms = ", ".join(f"{f.get('form')} AIC {f.get('aic', 0):.1f}" for f in rt.get("forms", []))
         tables.append(
-            table("choices and response times (an assumption beyond the paper: see notes)",
-                  ("level", "best heuristic", "t0 [ms]", "k [ms/feature]", "σ [ms]", "timed out (censored)"),
-                  [[lv.get("level"), lv.get("best_heuristic"), p.get("t0_ms"), p.get("ms_per_feature"),
-                    p.get("sd_ms"), rt.get("n_censored")] for lv in rt.get("levels", [])])
+            table(f"choices and response times (an assumption beyond the paper: see notes; form across "
+                  f"deadlines: {rt.get('form')}" + (f"; {forms}" if forms else "") + ")",
+                  ("level", "best heuristic", "t0 [ms]", "k [ms/feature]", "σ [ms]", "timed out (censored)",
+                   "RT check (Kolmogorov–Smirnov)"), rows)
         )  # fmt: skip
+        for f in rt.get("flags", []):
+            flags.append({"where": "response times", **f})
         notes.append(rt.get("assumption", ""))
     return {"tables": tables, "flags": flags, "notes": [n for n in notes if n]}
 

@@ -171,6 +171,25 @@ def test_recover_writes_recovery_tables_and_figures(tmp_path, capsys):
     assert "heuristic agents: 3" in captured.out
 
 
+def test_recover_with_times_that_scale_with_the_deadline_recovers_lambda_on_a_pooled_fit(tmp_path, capsys):
+    """45 heuristic agents (15 a level) whose response times are in proportion to the deadline, with
+    lognormal noise — not the fit's own form — fitted in one call over the three deadlines, as a study's
+    export is: the form chosen by AIC lets the constants differ by deadline, and λ and the heuristic come
+    back (issue's target: λ r ≥ 0.9, the heuristic ≥ 90 % among agents the data can tell apart)."""
+    out = tmp_path / "rec"
+    argv = ["fit", "recover", "passive", "--agents", "45", "--seed", "1", "--out", str(out)]
+    assert main([*argv, "--rt-noise", "scaled-lognormal"]) == 0
+    rt = json.loads((out / "recovery.json").read_text())["response_times"]
+    assert rt["form"] != "shared" and rt["simulated"]["noise"] == "scaled-lognormal"
+    h = rt["heuristic_agents"]
+    assert h["parameters"]["lambda_s"]["pearson_r"] >= 0.9
+    assert h["diagonal_fraction_reading_more"] >= 0.9
+    # the lognormal times are not the model's Normal ones: the check says so, at every deadline
+    assert rt["poor_fit_deadlines_ms"] == [2000.0, 750.0, 500.0]
+    assert "--rt-noise scaled-lognormal" in json.loads((out / "recovery.json").read_text())["command"]
+    capsys.readouterr()
+
+
 def test_recover_checks_its_options(tmp_path, capsys):
     out = tmp_path / "rec"
     assert "--agents" in _error(capsys, ["fit", "recover", "passive", "--agents", "0", "--out", out])
@@ -218,7 +237,28 @@ def test_the_response_time_fit_is_written_beside_the_choice_fit_and_says_what_it
     assert {p["participant"] for p in doc["rt"]["participants"]} == {"p1", "p9"}
     assert set(doc["rt"]["levels"][0]["heuristics"]) == {"ProbGain", "LogOdds", "InfoFree"}
     assert doc["levels"][0]["heuristics"]  # the choice-only fit is still there
-    assert "choices + response times" in capsys.readouterr().out
+    # the form across deadlines, its AIC beside the others', each deadline's parameters and check
+    rt = doc["rt"]
+    assert rt["form"] in {f["form"] for f in rt["forms"]}
+    assert [p["deadline_ms"] for p in rt["params"]] == [g["deadline_ms"] for g in rt["goodness"]]
+    assert all(len(g["deciles"]) == 9 and g["ks_d"] is not None for g in rt["goodness"])
+    assert rt["flags"] == [
+        {
+            "parameter": f"rt at {g['deadline_ms']:g} ms",
+            "flag": "poor-fit",
+            "reason": rt["flags"][i]["reason"],
+        }
+        for i, g in enumerate(g for g in rt["goodness"] if g["poor"])
+    ]
+    printed = capsys.readouterr().out
+    assert "choices + response times" in printed and f"form across deadlines: {rt['form']}" in printed
+    assert main(["fit", "passive", str(logs[1]), str(logs[4]), "--out", str(out), "--rt-form", "scaled"]) == 0
+    forced = json.loads(out.read_text())["rt"]
+    # these logs have one deadline, where the forms coincide: the output names it `shared`
+    assert len(forced["params"]) == 1 and [f["form"] for f in forced["forms"]] == [forced["form"]] == [
+        "shared"
+    ]
+    capsys.readouterr()
     assert main(["fit", "passive", str(logs[1]), "--out", str(out), "--no-rt"]) == 0
     assert json.loads(out.read_text())["rt"] is None
     capsys.readouterr()

@@ -36,10 +36,12 @@ def fit_passive(
     each: Callable[[Iterable], Iterable] = lambda it: it,
     response_times: bool = True,
     merge: bool = False,
+    rt_form: str | None = None,
 ) -> PassiveFit:
     """Group, fit every group, pool per level. ``each`` wraps the loop over groups (a progress bar).
     With ``response_times``, also the joint fit of choices and response times
-    (`strategies.fit.passive.rt`, which assumes a response-time model beyond the paper)."""
+    (`strategies.fit.passive.rt`, which assumes a response-time model beyond the paper), in the form
+    `rt_form` across deadlines (None: the one of least AIC)."""
     model, groups = group_trials(logs, include_training=include_training, merge=merge)
     g = np.asarray(gammas, dtype=float)
     if g.ndim != 1 or g.size == 0 or np.any(g <= 0) or np.any(g > 1):
@@ -55,5 +57,5 @@ def fit_passive(
         skipped=tuple(gr for gr in groups if not gr.n_answered),
         levels=fit_levels(tables, fits),
         choice_rules={name: tables.n_choice_rules(name) for name in HEURISTICS},
-        rt=fit_rt(tables, usable, fits) if response_times else None,
+        rt=fit_rt(tables, usable, fits, form=rt_form) if response_times else None,
     )

@@ -22,7 +22,10 @@ the whole γ grid; ε when every trial is a tie) is null, and ``not_identified``
 --no-rt, and when the logs carry response times or timeouts): the joint fit of choices and response times
 (`strategies.fit.passive.rt`), beside the choice-only fit. It assumes, beyond the paper, RT = t0 + k ·
 (features the heuristic reads) + Normal(0, σ²), censored at the deadline, with t0, k, σ shared by all
-participants of the fit.
+participants of a deadline and, across deadlines, in the form of least AIC (`--rt-form`): one set for all
+(`shared`), one set scaled by the deadline (`scaled`), or one per deadline (`per_deadline`); ``rt.forms``
+gives each form's ln L and AIC, ``rt.goodness`` each deadline's observed and predicted response-time
+deciles with the Kolmogorov–Smirnov distance, ``poor`` when above the 1 % critical value.
 
 Trials are counted once per participant and trial id (a log given twice, a repeated row); a trial with a
 phase other than training/test, a deadline that is not > 0, or a response on a timed-out or interrupted
@@ -55,12 +58,23 @@ HEURISTIC_NAMES = (
 )  # strategies.fit.passive.HEURISTICS, without importing it
 
 
+def add_rt_form_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--rt-form",
+        choices=("auto", "shared", "scaled", "per_deadline"),
+        default="auto",
+        help="how t0, k, σ go across deadlines: one set (shared), one scaled by the deadline, one per "
+        "deadline, or the form of least AIC (auto, the default)",
+    )
+
+
 def add_fit_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-rt",
         action="store_true",
         help="skip the joint fit of choices and response times (the `rt` block). " + RT_ASSUMPTION,
     )
+    add_rt_form_argument(parser)
     parser.add_argument(
         "--merge",
         action="store_true",
@@ -91,6 +105,15 @@ def add_recover_arguments(parser: argparse.ArgumentParser) -> None:
         "--rt-ms-per-feature", type=float, default=60.0, help="simulated k [ms per feature read] (default 60)"
     )
     parser.add_argument("--rt-sd-ms", type=float, default=40.0, help="simulated σ [ms] (default 40)")
+    add_rt_form_argument(parser)
+    parser.add_argument(
+        "--rt-noise",
+        choices=("additive", "scaled-lognormal"),
+        default="additive",
+        help="simulated response times: the fit's own model (additive Normal noise, the same t0, k, σ at "
+        "every deadline; default), or scaled-lognormal: (t0 + k·n)·T/2000 ms times lognormal noise of "
+        "log-sd σ/(t0 + k) — people who answer faster, in proportion, under a shorter deadline",
+    )
     parser.add_argument(
         "--validities",
         type=cue_validities,
@@ -117,6 +140,7 @@ def run_fit(args: argparse.Namespace) -> int:
         ),
         response_times=not args.no_rt,
         merge=args.merge,
+        rt_form=None if args.rt_form == "auto" else args.rt_form,
     )
     # a study's logs are temporary files (study:ID) or the export's: name them by whose they are
     names = [f"study {labels[p].study}: {labels[p].describe()}" if p in labels else str(p) for p in args.logs]
@@ -155,17 +179,25 @@ def format_levels(result) -> str:
     if result.skipped:
         lines.append(f"skipped {len(result.skipped)} participant × level group(s) with no answered trial")
     if result.rt is not None:
-        p = result.rt.params
+        rt = result.rt
+        aic = ", ".join(f"{f.form} {f.aic:.1f}" for f in rt.forms)
         lines.append(
-            f"choices + response times (assumes RT = t0 + k·features read + noise, t0 k σ shared): "
-            f"t0 = {p.t0_ms:.0f} ms, k = {p.ms_per_feature:.1f} ms/feature, σ = {p.sd_ms:.0f} ms"
+            f"choices + response times (assumes RT = t0 + k·features read + noise; form across deadlines: "
+            f"{rt.form}" + (f", by AIC: {aic}" if len(rt.forms) > 1 else "") + ")"
         )
-        for lv in result.rt.levels:
+        goodness = {g.deadline_ms: g for g in rt.goodness}
+        for lv in rt.levels:
+            p = rt.params_at(lv.deadline_ms)
             cells = ", ".join(
                 f"{h.name} λ = " + ("n.i." if "lambda_s" in h.not_identified else f"{h.lambda_s:.3g} s")
                 for h in lv.heuristics
             )
-            lines.append(f"  {lv.level:<12} {cells}; best {lv.best_heuristic}")
+            g = goodness.get(lv.deadline_ms)
+            fit = "" if g is None or not g.n else f"; KS D = {g.ks_d:.3f}" + (" POOR FIT" if g.poor else "")
+            lines.append(
+                f"  {lv.level:<12} t0 = {p.t0_ms:.0f} ms, k = {p.ms_per_feature:.1f} ms/feature, "
+                f"σ = {p.sd_ms:.0f} ms{fit}; {cells}; best {lv.best_heuristic}"
+            )
     duplicates = sum(f.n_duplicates for f in result.groups) + sum(s.n_duplicates for s in result.skipped)
     if duplicates:
         lines.append(f"{duplicates} repeated trial(s) (same participant and trial id) counted once")

@@ -5,11 +5,14 @@ a parameter the data do not identify nulled, with the reason beside it.
 
 from __future__ import annotations
 
+from strategies.fit.flags import Flag, flag_table
+
 SCHEMA = "treasurehunt.fit.passive/1"
 RT_ASSUMPTION = (
     "λ from response times assumes, beyond the paper, RT = t0 + k·(features the heuristic reads) + "
     "Normal(0, σ²) noise, censored at the deadline (a timeout), with t0, k, σ shared by all participants "
-    "of the fit"
+    "of a deadline and, across deadlines, one set, one set scaled by the deadline, or one per deadline "
+    "(the form of least AIC unless forced)"
 )
 
 
@@ -172,17 +175,48 @@ def _rt_heuristic(h) -> dict:
     return entry
 
 
+def _rt_params(deadline_ms: float, p) -> dict:
+    return {
+        "deadline_ms": deadline_ms,
+        "t0_ms": p.t0_ms,
+        "ms_per_feature": p.ms_per_feature,
+        "sd_ms": p.sd_ms,
+    }
+
+
 def _rt_document(rt) -> dict | None:
     """The joint fit of choices and response times (`strategies.fit.passive.rt`), or None."""
     if rt is None:
         return None
     return {
         "assumption": RT_ASSUMPTION + "; the choice follows the heuristic with the choice-only fit's lapse",
-        "params": {
-            "t0_ms": rt.params.t0_ms,
-            "ms_per_feature": rt.params.ms_per_feature,
-            "sd_ms": rt.params.sd_ms,
-        },
+        "form": rt.form,  # across deadlines; the one of least AIC unless --rt-form forced it
+        "params": [_rt_params(ms, p) for ms, p in rt.params_by_deadline],
+        "forms": [
+            {"form": f.form, "loglik": f.loglik, "n_params": f.n_params, "aic": f.aic} for f in rt.forms
+        ],
+        "goodness": [
+            {
+                "deadline_ms": g.deadline_ms,
+                "n": g.n,
+                "ks_d": None if g.n == 0 else g.ks_d,
+                "ks_critical_01": None if g.n == 0 else g.ks_critical,
+                "poor": g.poor,
+                "deciles": [{"q": q, "observed_ms": o, "predicted_ms": p} for q, o, p in g.quantiles],
+            }
+            for g in rt.goodness
+        ],
+        "flags": flag_table(
+            Flag(
+                f"rt at {g.deadline_ms:g} ms",
+                "poor-fit",
+                f"the answered response times are not the model's: Kolmogorov–Smirnov D = {g.ks_d:.3f} over "
+                f"{g.n} times, above the 1 % critical value {g.ks_critical:.3f} (see the deciles); λ from "
+                "response times at this deadline rests on a model the data reject",
+            )
+            for g in rt.goodness
+            if g.poor
+        ),
         "loglik": rt.loglik,
         "n_rt": rt.n_rt,
         "n_censored": rt.n_censored,

@@ -84,9 +84,10 @@ def run_recover(args: argparse.Namespace) -> int:
     masks = model.subsets()
     rt_params = None
     if not args.no_rt:
-        from strategies.fit.passive.rt import RtParams, simulate_rts
+        from strategies.fit.passive.rt import RtParams, simulate_rts, simulate_rts_scaled
 
         rt_params = RtParams(args.rt_t0_ms, args.rt_ms_per_feature, args.rt_sd_ms)
+    noise = getattr(args, "rt_noise", "additive")
     cue_rows = [{"name": c.name, "values": list(c.values), "validity": c.validity} for c in cues]
     rng = np.random.default_rng(args.seed)
     truth: dict[str, dict] = {}
@@ -122,12 +123,20 @@ def run_recover(args: argparse.Namespace) -> int:
         header = passive_header(cue_rows, participant=pid, study="recovery", group=level)
         rts = None
         if rt_params is not None:
-            rts = simulate_rts(np.array(n_used), rt_params, np.random.default_rng([args.seed, i, 3])).tolist()
+            rt_rng = np.random.default_rng([args.seed, i, 3])
+            if noise == "additive":
+                rts = simulate_rts(np.array(n_used), rt_params, rt_rng).tolist()
+            else:  # times in proportion to each trial's deadline, lognormal noise
+                deadlines = np.array([t.deadline_ms for t in trials], dtype=float)
+                rts = simulate_rts_scaled(np.array(n_used), rt_params, deadlines, rt_rng).tolist()
         write_passive_log(path, header, trial_records(trials, answers, rts))
         paths.append(path)
 
+    form = getattr(args, "rt_form", "auto")
     result = fit_passive(
-        load_passive_logs(paths), each=lambda groups: FitProgress(None).over(groups, "fit", "group")
+        load_passive_logs(paths),
+        each=lambda groups: FitProgress(None).over(groups, "fit", "group"),
+        rt_form=None if form == "auto" else form,
     )
     fits = {f.participant: f for f in result.groups}
     missing = sorted(set(truth) - set(fits))
@@ -135,12 +144,14 @@ def run_recover(args: argparse.Namespace) -> int:
         raise ValueError(f"recovery: no fit for {missing[:3]!r} (a log was not read back)")
     summary = _recovery_summary(truth, fits, model, names, recovery, confusion, result.choice_rules)
     if result.rt is not None:
-        simulated = None if rt_params is None else vars(rt_params)
+        simulated = None if rt_params is None else vars(rt_params) | {"noise": noise}
         summary["response_times"] = _rt_summary(truth, result.rt, names, recovery, confusion, simulated)
     summary.update(
         command="treasurehunt fit recover passive "
         f"--agents {args.agents} --seed {args.seed} --out {out} --gamma-min {args.gamma_min} "
         f"--lapse-max {args.lapse_max}"
+        + ("" if noise == "additive" else f" --rt-noise {noise}")
+        + ("" if form == "auto" else f" --rt-form {form}")
         + ("" if args.validities is None else f" --validities {','.join(map(str, args.validities))}"),
         validities=[c.validity for c in cues],
         agents=args.agents,
@@ -149,7 +160,12 @@ def run_recover(args: argparse.Namespace) -> int:
         lapse_max=args.lapse_max,
         simulated_rt=None
         if rt_params is None
-        else {"t0_ms": rt_params.t0_ms, "ms_per_feature": rt_params.ms_per_feature, "sd_ms": rt_params.sd_ms},
+        else {
+            "t0_ms": rt_params.t0_ms,
+            "ms_per_feature": rt_params.ms_per_feature,
+            "sd_ms": rt_params.sd_ms,
+            "noise": noise,
+        },
     )
     written = _write_recovery(out, truth, fits, summary, names)
     text = json.dumps(_no_nan(summary), indent=1, allow_nan=False)
@@ -322,11 +338,13 @@ def _rt_summary(truth, rt, names, recovery, confusion, simulated) -> dict:
     return {
         "assumption": RT_ASSUMPTION + " (strategies.fit.passive.rt)",
         "simulated": simulated,
-        "fitted": {
-            "t0_ms": rt.params.t0_ms,
-            "ms_per_feature": rt.params.ms_per_feature,
-            "sd_ms": rt.params.sd_ms,
-        },
+        "form": rt.form,
+        "forms": {f.form: {"loglik": f.loglik, "aic": f.aic} for f in rt.forms},
+        "fitted": [
+            {"deadline_ms": ms, "t0_ms": p.t0_ms, "ms_per_feature": p.ms_per_feature, "sd_ms": p.sd_ms}
+            for ms, p in rt.params_by_deadline
+        ],
+        "poor_fit_deadlines_ms": [g.deadline_ms for g in rt.goodness if g.poor],
         "n_rt": rt.n_rt,
         "n_censored": rt.n_censored,
         "heuristic_agents": {
@@ -397,11 +415,15 @@ def format_recovery(summary: dict) -> str:
     r = summary.get("response_times")
     if r:
         h = r["heuristic_agents"]
-        fit = r["fitted"]
+        fitted = "; ".join(
+            f"{f['deadline_ms']:g} ms: t0 = {f['t0_ms']:.1f}, k = {f['ms_per_feature']:.1f}, "
+            f"σ = {f['sd_ms']:.1f}"
+            for f in r["fitted"]
+        )
+        aic = ", ".join(f"{name} {v['aic']:.1f}" for name, v in r["forms"].items())
         lines.append(
-            f"choices + response times (assumes {r['assumption']}): t0 = {fit['t0_ms']:.1f} ms, "
-            f"k = {fit['ms_per_feature']:.1f} ms/feature, σ = {fit['sd_ms']:.1f} ms "
-            f"(simulated: {r['simulated']})"
+            f"choices + response times (assumes {r['assumption']}): form {r['form']} (AIC: {aic}); {fitted} "
+            f"(simulated: {r['simulated']}); poor fit at {r['poor_fit_deadlines_ms'] or 'no deadline'}"
         )
         for name, v in h["parameters"].items():
             lines.append(

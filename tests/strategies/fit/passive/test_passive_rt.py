@@ -14,7 +14,14 @@ from sim.passive_log import PassiveLog, passive_header
 from strategies.fit.passive.analysis import fit_passive
 from strategies.fit.passive.model import GAMMA_GRID, FitTables, PairModel
 from strategies.fit.passive.recovery import simulate_heuristic_agent
-from strategies.fit.passive.rt import RtParams, rt_loglik, rt_table, simulate_rts
+from strategies.fit.passive.rt import (
+    RT_FORMS,
+    RtParams,
+    rt_loglik,
+    rt_table,
+    simulate_rts,
+    simulate_rts_scaled,
+)
 from strategies.fit.passive.trials import group_trials
 from strategies.stimuli import DEFAULT_CUES
 
@@ -23,9 +30,9 @@ CUE_ROWS = [{"name": c.name, "values": list(c.values), "validity": c.validity} f
 TRUE_RT = RtParams(250.0, 60.0, 40.0)
 
 
-def _participant(name, heuristic, level, gamma, seed, rt=TRUE_RT):
+def _participant(name, heuristic, level, gamma, seed, rt=TRUE_RT, times=None):
     """A heuristic agent answering generated trials, its response time from the model (timed out when
-    it reaches the deadline)."""
+    it reaches the deadline); `times(n_used, deadlines_ms, rng)` draws them otherwise."""
     from strategies.stimuli import TEST_DEADLINES_MS
 
     lam = -TEST_DEADLINES_MS[level] / 1000.0 * math.log(gamma)
@@ -36,7 +43,11 @@ def _participant(name, heuristic, level, gamma, seed, rt=TRUE_RT):
         n_used.append(
             int(MODEL.heuristic_tables(heuristic, np.array([g]))[1][0][MODEL.pattern_index(t.left, t.right)])
         )
-    rts = simulate_rts(np.array(n_used), rt, np.random.default_rng(seed))
+    rng = np.random.default_rng(seed)
+    deadlines = np.array([t.deadline_ms for t in trials], dtype=float)
+    rts = (
+        simulate_rts(np.array(n_used), rt, rng) if times is None else times(np.array(n_used), deadlines, rng)
+    )
     recs = []
     for i, (t, a, r) in enumerate(zip(trials, answers, rts, strict=True)):
         late = bool(r >= t.deadline_ms)
@@ -80,8 +91,19 @@ def fitted():
 
 def test_the_population_constants_come_back(fitted):
     _, fit, timed_out = fitted
-    p = fit.rt.params
+    # times from the model itself (one t0, k, σ at every deadline): the shared form has the least AIC
+    assert fit.rt.form == "shared" and {f.form for f in fit.rt.forms} == set(RT_FORMS)
+    aic = {f.form: f.aic for f in fit.rt.forms}
+    assert aic["shared"] < aic["scaled"] and aic["shared"] < aic["per_deadline"]
+    assert len({p for _, p in fit.rt.params_by_deadline}) == 1
+    p = fit.rt.params_at(2000.0)
     assert abs(p.t0_ms - 250) < 25 and abs(p.ms_per_feature - 60) < 8 and abs(p.sd_ms - 40) < 6
+    # ... and the response times look like the model's at every deadline
+    assert [g.deadline_ms for g in fit.rt.goodness] == [2000.0, 750.0, 500.0]
+    assert not any(g.poor for g in fit.rt.goodness), fit.rt.goodness
+    for g in fit.rt.goodness:
+        assert g.n > 0 and len(g.quantiles) == 9
+        assert all(abs(obs - pred) < 40 for _, obs, pred in g.quantiles), g.quantiles
     assert fit.rt.n_censored > 0  # the intense and moderate deadlines cut some trials off
     assert fit.rt.n_censored == timed_out  # each timed-out trial once (it was once per distinct γ row)
 
@@ -117,3 +139,64 @@ def test_without_response_times_there_is_no_joint_fit():
     )
     assert fit_passive([bare]).rt is None
     assert fit_passive([log], response_times=False).rt is None
+
+
+def _scaled_times(n_used, deadlines_ms, rng):
+    return simulate_rts_scaled(n_used, TRUE_RT, deadlines_ms, rng)
+
+
+def test_times_that_scale_with_the_deadline_get_a_form_that_lets_them_and_lambda_comes_back():
+    """People who answer faster, in proportion, under a shorter deadline (lognormal noise: not the model's
+    form): one t0, k, σ for all deadlines (the old pooled fit) is the worst form by AIC and recovers λ
+    worse than the form chosen."""
+    people = [
+        (f"s{i}", h, lv, g)
+        for i, (h, lv, g) in enumerate(
+            [
+                ("ProbGain", "none", 0.9),
+                ("LogOdds", "none", 0.5),
+                ("InfoFree", "none", 0.7),
+                ("ProbGain", "moderate", 0.95),
+                ("LogOdds", "moderate", 0.6),
+                ("InfoFree", "moderate", 0.8),
+                ("ProbGain", "intense", 0.97),
+                ("LogOdds", "intense", 0.85),
+                ("InfoFree", "intense", 0.9),
+            ]
+        )
+    ]
+    logs = [
+        _participant(n, h, lv, g, seed=40 + i, times=_scaled_times) for i, (n, h, lv, g) in enumerate(people)
+    ]
+    chosen = fit_passive(logs)
+    shared = fit_passive(logs, rt_form="shared")
+    aic = {f.form: f.aic for f in chosen.rt.forms}
+    assert chosen.rt.form != "shared" and aic["shared"] > max(aic["scaled"], aic["per_deadline"])
+    assert shared.rt.form == "shared" and [f.form for f in shared.rt.forms] == ["shared"]
+    at = {ms: p for ms, p in chosen.rt.params_by_deadline}
+    assert at[500.0].t0_ms + at[500.0].ms_per_feature < 0.5 * (at[2000.0].t0_ms + at[2000.0].ms_per_feature)
+
+    def lambda_error(fit) -> float:
+        by = {g.participant: g for g in fit.rt.groups}
+        errors = []
+        for name, heuristic, _, gamma in people:
+            h = next(x for x in by[name].heuristics if x.name == heuristic)
+            errors.append(abs(math.log(h.gamma) - math.log(gamma)))
+        return float(np.mean(errors))
+
+    assert lambda_error(chosen) < lambda_error(shared)
+
+
+def test_response_times_unlike_the_models_are_flagged_a_poor_fit():
+    """Half the answers fast, half slow whatever was read (two modes, no dependence on features): the
+    model's mixture cannot hold that, and the deadline's check says so."""
+
+    def two_modes(n_used, deadlines_ms, rng):
+        fast = rng.random(n_used.shape) < 0.5
+        return np.where(fast, rng.normal(200.0, 15.0, n_used.shape), rng.normal(1500.0, 15.0, n_used.shape))
+
+    logs = [_participant(f"b{i}", "ProbGain", "none", 0.8, seed=70 + i, times=two_modes) for i in range(3)]
+    fit = fit_passive(logs)
+    (g,) = fit.rt.goodness
+    assert g.poor and g.ks_d > g.ks_critical and g.n == fit.rt.n_rt
+    assert fit.rt.form == "shared" and len(fit.rt.forms) == 1  # one deadline: the forms coincide
