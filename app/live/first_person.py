@@ -8,9 +8,11 @@ client scene (`client.scene`, which viser sends to that client alone).
 |---|---|
 | floor | a large tiled floor in the display frame, centred on the start (it says nothing about the |
 |       | workspace's size or walls) |
-| sky, fog | a sky (a fixed gradient behind everything); under fog, linear fog that reaches the fog |
-|          | colour at the fog radius (clear up to `FOG_NEAR_FRACTION` of it) over a fog-coloured sky; |
-|          | the same for every trial of a condition, sent once |
+| sky, fog | a sky (a fixed gradient behind everything); under fog, linear fog over a fog-coloured sky |
+|          | that leaves everything within the fog radius clear (`fog_depths`: the floor ahead clear to |
+|          | the radius, gone at `FOG_FAR_FACTOR` times it), finer floor tiles, and the gaze lowered to |
+|          | `FOG_LOOK_DOWN_RAD`, so that the ground near the feet is in view and flows past as the |
+|          | participant moves, and an object in reach sits near the view's centre; sent once |
 | lights | viser's default lights, without shadows (software WebGL draws faster without) |
 | `/walls`, `/baseboard` | the wall surfaces S_P's depth rays hit now: between two neighbouring rays |
 |          | that both hit (and whose hit points are less than `WALL_GAP_M` apart) a vertical panel from |
@@ -22,7 +24,8 @@ client scene (`client.scene`, which viser sends to that client alone).
 |              | far — shape unrevealed: a cylinder, colour unrevealed: grey, stripes once revealed |
 |              | striped; the label counts the features read (`K7 ●○○`); a yellow ring when it is in |
 |              | S_I; removed when it leaves the view |
-| camera | at eye height on the avatar, looking along its heading (re-asserted every frame) |
+| camera | at eye height on the avatar, looking along its heading, `LOOK_DOWN_RAD` down |
+|        | (`FOG_LOOK_DOWN_RAD` under fog); sent when it moved |
 
 Never sent: class labels, unrevealed feature values, targets or walls outside the view, target ids (each
 target gets a per-trial opaque label at first sight), the number of targets, the seed, the scenario's id.
@@ -52,6 +55,11 @@ WALL_GAP_M = 0.5  # hit points farther apart than this are on different surfaces
 PEDESTAL_HEIGHT_M = 1.1
 OBJECT_SIZE_M = 0.3
 LOOK_DOWN_RAD = math.radians(14)  # targets sit below eye height
+# Under fog the view reaches ~1 m: looking 32° down puts the floor from ~0.85 m ahead in view (the view's
+# lower edge is 62° down) and an object in reach (0.35 m below the eyes, 0.5-1 m away: 19-35° down) near
+# the centre; the horizon stays just above the view's top edge.
+FOG_LOOK_DOWN_RAD = math.radians(32)
+FOG_FAR_FACTOR = 1.5  # the floor ahead fades from the fog radius to 1.5 times it
 VERTICAL_FOV_RAD = math.radians(60)  # ≈ 90° across a 16:9 view, S_P's angle
 GREY = (170, 170, 170)  # an unrevealed colour, as active training draws it (#aaa)
 PALETTE = ((212, 40, 40), (40, 89, 230), (240, 190, 30), (40, 170, 80))  # red, blue as in active training
@@ -62,7 +70,6 @@ REACH_RGB = (250, 200, 0)
 FLOOR_RGB, TILE_LINE_RGB, TILE_SECTION_RGB = (181, 170, 152), (156, 146, 130), (134, 125, 111)
 SKY_TOP_RGB, SKY_HORIZON_RGB = (168, 196, 226), (236, 240, 244)
 FOG_RGB = (204, 208, 212)
-FOG_NEAR_FRACTION = 0.5  # clear to half the fog radius, opaque at it: an object in reach stays legible
 
 
 @dataclass(frozen=True)
@@ -162,6 +169,10 @@ class ViewBuilder:
         self.frame = frame
         self.labels = labels
 
+    def bearing_deg(self, pose: tuple[float, float, float], target_id: str) -> int:
+        """A target's direction from the avatar, relative to its heading (`bearing_deg`): for one in view."""
+        return bearing_deg(pose, self._positions[target_id])
+
     def content(self, pose: tuple[float, float, float], obs: Observation) -> ViewContent:
         panels = wall_panels(pose, self._depth_angles, np.asarray(obs.depth_m), self._radius_m)
         ends = self.frame.points(panels.reshape(-1, 2)).reshape(-1, 4)
@@ -178,12 +189,35 @@ class ViewBuilder:
         return ViewContent(walls, tuple(looks), (x, y, self.frame.heading(pose[2])), self._fog_radius_m)
 
 
-def camera_pose(pose: tuple[float, float, float], eye_height_m: float) -> tuple[np.ndarray, np.ndarray]:
+def bearing_deg(pose: tuple[float, float, float], xy: tuple[float, float], step_deg: int = 5) -> int:
+    """The direction of the point `xy` from the avatar, relative to its heading: degrees, positive to the
+    left, rounded to `step_deg` (an object's bearing goes to the HUD when it changes: coarse keeps the
+    messages few while turning)."""
+    x, y, theta = pose
+    b = math.degrees(math.atan2(xy[1] - y, xy[0] - x) - theta)
+    b = (b + 180.0) % 360.0 - 180.0
+    return int(step_deg * round(b / step_deg))
+
+
+def camera_pose(
+    pose: tuple[float, float, float], eye_height_m: float, look_down_rad: float = LOOK_DOWN_RAD
+) -> tuple[np.ndarray, np.ndarray]:
     """Camera position and look-at point (display frame) for an avatar pose."""
     x, y, theta = pose
     position = np.array([x, y, eye_height_m])
-    look_at = position + np.array([math.cos(theta), math.sin(theta), -math.tan(LOOK_DOWN_RAD)])
+    look_at = position + np.array([math.cos(theta), math.sin(theta), -math.tan(look_down_rad)])
     return position, look_at
+
+
+def fog_depths(fog_radius_m: float, eye_height_m: float, look_down_rad: float) -> tuple[float, float]:
+    """Where three.js's linear fog starts and is complete, for a fog of `fog_radius_m`. Its fog runs on a
+    point's depth along the camera's axis, not its distance: a floor point `d` ahead of a camera at height
+    `h` looking `p` down lies at depth d cos p + h sin p. So the fog starts at the depth of the floor at
+    the fog radius (everything nearer is clear: floor, walls, objects — an eye-level point at the radius
+    is at r cos p, nearer still) and is complete at the floor `FOG_FAR_FACTOR` times as far. Beyond the
+    radius there is nothing but the floor to fade: walls and targets come only from within it."""
+    c, s = math.cos(look_down_rad), math.sin(look_down_rad)
+    return fog_radius_m * c + eye_height_m * s, FOG_FAR_FACTOR * fog_radius_m * c + eye_height_m * s
 
 
 def _panels_mesh(walls: bytes, z0_m: float, z1_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -260,11 +294,19 @@ class FirstPersonScene:
     nodes (its frame, stand, object, bands, reach ring, label)."""
 
     def __init__(
-        self, client: viser.ClientHandle, eye_height_m: float, pose: tuple[float, float, float]
+        self,
+        client: viser.ClientHandle,
+        eye_height_m: float,
+        pose: tuple[float, float, float],
+        fog_radius_m: float | None = None,
     ) -> None:
         viser_internals.cache_prop_hints()
         self._client = client
         self._eye_height_m = eye_height_m
+        self._look_down_rad = LOOK_DOWN_RAD if fog_radius_m is None else FOG_LOOK_DOWN_RAD
+        # an object's label above it; under fog, with the gaze lowered, that is under the compass: below
+        # the plate instead
+        self._label_z_m = PEDESTAL_HEIGHT_M + (OBJECT_SIZE_M + 0.15 if fog_radius_m is None else -0.25)
         self._walls: bytes | None = None
         # (/walls, /baseboard) while walls are drawn
         self._wall_handles: tuple[viser.MeshHandle, viser.MeshHandle] | None = None
@@ -281,8 +323,9 @@ class FirstPersonScene:
             "/floor",
             width=120.0,
             height=120.0,
-            cell_size=0.5,
-            section_size=2.0,
+            # finer under fog: the few metres in view still show the ground flowing past
+            cell_size=0.5 if fog_radius_m is None else 0.25,
+            section_size=2.0 if fog_radius_m is None else 1.0,
             position=(x, y, 0.0),
             wxyz=_yaw_wxyz(theta),
             plane="xy",
@@ -303,7 +346,7 @@ class FirstPersonScene:
 
     def set_camera(self, pose: tuple[float, float, float]) -> bool:
         """Queue the camera for `pose`, if it moved since the last one sent; True if queued."""
-        position, look_at = camera_pose(pose, self._eye_height_m)
+        position, look_at = camera_pose(pose, self._eye_height_m, self._look_down_rad)
         camera = (tuple(float(v) for v in position), tuple(float(v) for v in look_at))
         if camera == self._camera:
             return False
@@ -321,7 +364,8 @@ class FirstPersonScene:
             scene.configure_fog(0.0, 1.0, enabled=False)
         else:
             scene.set_background_image(np.full((4, 4, 3), FOG_RGB, dtype=np.uint8), format="png")
-            scene.configure_fog(FOG_NEAR_FRACTION * fog_radius_m, fog_radius_m, color=_linear_rgb(FOG_RGB))
+            near_m, far_m = fog_depths(fog_radius_m, self._eye_height_m, self._look_down_rad)
+            scene.configure_fog(near_m, far_m, color=_linear_rgb(FOG_RGB))
 
     def _draw_walls(self, walls: bytes) -> None:
         scene = self._client.scene
@@ -403,7 +447,7 @@ class FirstPersonScene:
         scene.add_label(
             f"{base}/label",
             f"{look.label} {'●' * n_read}{'○' * (len(look.values) - n_read)}",
-            position=(0.0, 0.0, PEDESTAL_HEIGHT_M + OBJECT_SIZE_M + 0.15),
+            position=(0.0, 0.0, self._label_z_m),
         )
 
     def flush(self) -> None:

@@ -218,7 +218,7 @@ class Hunt:
     def attach(self, client: viser.ClientHandle) -> None:
         """Draw the view into `client`'s scene. The first one starts the wait for the page's report of
         its first frame (module docstring: The clock)."""
-        view = FirstPersonScene(client, self.eye_height_m, self.content.pose)
+        view = FirstPersonScene(client, self.eye_height_m, self.content.pose, self.content.fog_radius_m)
         view.draw(self.content)
         view.flush()
         self.views[client.client_id] = view
@@ -302,6 +302,8 @@ class Hunt:
                     for i, f in enumerate(self.episode.scenario.model.features)
                 ],
                 "classified": obs.classified.get(v.id),
+                # where it is on screen: the page points to it when it is at the view's edge or beyond
+                "bearing_deg": self.builder.bearing_deg(self.pose, v.id),
             }
         horizon = self.episode.resolved.horizon_s
         return {

@@ -136,6 +136,7 @@ class HudTarget(BaseModel):
     label: str
     features: list[HudTargetFeature]
     classified: str | None
+    bearing_deg: int  # its direction from the view's centre, positive to the left (5° steps)
 
 
 class Hud(BaseModel):

@@ -1,5 +1,5 @@
 """The participant's 3D view in Chromium (software WebGL, as on laptops without a GPU driver) at 800×600,
-1280×720 and 1920×1080 under every condition: none of viser's own interface (control panel, share button,
+1366×768 and 1920×1080 under every condition: none of viser's own interface (control panel, share button,
 notifications such as "Software WebGL rendering detected") shows over the view, and a screenshot of each.
 
     TREASUREHUNT_SCREENSHOT_DIR=docs/figures/app \
@@ -7,8 +7,9 @@ notifications such as "Software WebGL rendering detected") shows over the view, 
 
 writes the set in docs/app.md (`hunt-<condition>-<width>x<height>.png`): none at the start, time pushing
 against the wall ahead (the contact shows), money and fog after walking up to the nearest object and
-revealing features of it. Without TREASUREHUNT_SCREENSHOT_DIR (CI) the check runs under none and fog at
-800×600 and 1366×768 only: each hunt costs minutes of software WebGL on two cores.
+revealing features of it (and under fog, turned until that object is at the view's edge: the page points
+to it, `hunt-fog-reach-at-the-edge-800x600.png`). Without TREASUREHUNT_SCREENSHOT_DIR (CI) the check runs
+under none and fog at 800×600 and 1366×768 only: each hunt costs minutes of software WebGL on two cores.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from tests.e2e.constants import ADMIN_TOKEN
 
 FULL_SET = bool(os.environ.get("TREASUREHUNT_SCREENSHOT_DIR"))
 CONDITIONS = ("none", "time", "money", "fog") if FULL_SET else ("none", "fog")
-SIZES = ((800, 600), (1280, 720), (1920, 1080)) if FULL_SET else ((800, 600), (1366, 768))
+SIZES = ((800, 600), (1366, 768), (1920, 1080)) if FULL_SET else ((800, 600), (1366, 768))
 # a study's time pressure is a short horizon (the protocol has no `time` condition)
 TRIALS = {
     "none": {"condition": "none", "horizon_s": 600},
@@ -216,6 +217,21 @@ def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, local_app_ser
             text = visible_text_in_view(page)
             assert not any(w.lower() in text.lower() for w in VISER_WORDS), (width, height, text)
             assert text.strip() == "", f"text over the view at {width}×{height}: {text!r}"
+        if condition == "fog":  # turn away until the object is at the view's edge (S_I is ±30°, a 4:3
+            # view ±27.5°), still in reach: the page points to it
+            page.set_viewport_size({"width": 800, "height": 600})
+            for _ in range(20):
+                hold(page, "ArrowRight", 50)
+                time.sleep(0.4)
+                if page.is_visible("#reach-marker") or page.evaluate(
+                    "() => document.querySelector('#reveal').disabled"
+                ):
+                    break
+            assert page.is_visible("#reach-marker"), "the object at the view's edge was never pointed to"
+            assert page.inner_text("#reach-marker").startswith("◀ ") and "in reach" in page.inner_text(
+                "#reach-marker"
+            )
+            page.screenshot(path=str(shots / "hunt-fog-reach-at-the-edge-800x600.png"), timeout=120_000)
         if condition == "time":
             assert page.is_visible("#contact")
             page.evaluate(

@@ -117,6 +117,22 @@ window.STEPS = window.STEPS || {};
           style: `left: ${b * COMPASS_PX_PER_DEG}px` }));
       }
     }
+    // The object in reach at the view's edge, or past it (S_I is 60° wide, a 4:3 view ~75°): an arrow at
+    // that edge with its label. Its place from its bearing: tan(b) / tan(half the horizontal field), the
+    // field from the camera's 60° vertical one and the view's shape.
+    const marker = document.getElementById("reach-marker");
+    function pointToReach(h) {
+      const b = h.target && !h.ended ? h.target.bearing_deg : null;
+      const box = iframe.getBoundingClientRect();
+      if (b === null || b === undefined || !box.width) { marker.hidden = true; return; }
+      const halfField = Math.tan(Math.PI / 6) * box.width / box.height;
+      const x = Math.abs(b) >= 85 ? Math.sign(-b) * 9 : -Math.tan(b * Math.PI / 180) / halfField;  // -1 left edge, 1 right
+      if (Math.abs(x) < 0.7) { marker.hidden = true; return; }  // well in view: its ring and label mark it
+      marker.textContent = x < 0 ? `◀ ${h.target.label} in reach` : `${h.target.label} in reach ▶`;
+      marker.classList.toggle("left", x < 0);
+      marker.classList.toggle("right", x > 0);
+      marker.hidden = false;
+    }
     showHud(hud);
 
     function showHud(h) {
@@ -146,6 +162,7 @@ window.STEPS = window.STEPS || {};
         tape.style.transform = `translateX(${-bearing * COMPASS_PX_PER_DEG}px)`;
       }
       document.getElementById("contact").hidden = !h.contact || !!h.ended;
+      pointToReach(h);
       hint.hidden = h.started;
       if (h.view_attached && attachedFrame === null) attachedFrame = frameNo + 2;
       if (h.ended && !ended) finish(h.ended);
@@ -166,6 +183,7 @@ window.STEPS = window.STEPS || {};
     function leave() {
       if (ended) return false;
       ended = true;
+      marker.hidden = true;
       clearInterval(keyRepeat);
       document.removeEventListener("keydown", onDown);
       document.removeEventListener("keyup", onUp);

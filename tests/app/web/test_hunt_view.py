@@ -12,7 +12,7 @@ import time
 import pytest
 import websockets.sync.client as wsc
 
-from app.live.first_person import FOG_NEAR_FRACTION, FOG_RGB, _linear_rgb
+from app.live.first_person import FOG_LOOK_DOWN_RAD, FOG_RGB, LOOK_DOWN_RAD, _linear_rgb, fog_depths
 from testkit.study_flow import cookie_header, participant_client, send, view_drawn, walk_to_active
 from testkit.viser_probe.client import open_probe
 
@@ -61,17 +61,26 @@ def test_fog_is_drawn_under_fog_only_and_meets_the_sky(local_server, admin_heade
     (fog,) = state.of_type("FogMessage")
     skies = [m for m in state.of_type("BackgroundImageMessage") if m["rgb_data"]]  # viser's default: none
     assert len(skies) == 1, "no sky was drawn"
+    # the gaze: lowered under fog, so that the ground near the feet is in view
+    camera = state.camera
+    drop = camera["position"][2] - camera["look_at"][2]
+    ahead = math.hypot(
+        camera["look_at"][0] - camera["position"][0], camera["look_at"][1] - camera["position"][1]
+    )
+    grid = state.nodes["/floor"]["props"]
     if condition == "fog":
         radius = hunt.episode.resolved.fog_radius_m
-        assert (
-            fog["enabled"]
-            and math.isclose(fog["far"], radius)
-            and math.isclose(fog["near"], radius * FOG_NEAR_FRACTION)
-        )
+        near, far = fog_depths(radius, hunt.eye_height_m, FOG_LOOK_DOWN_RAD)
+        assert fog["enabled"] and math.isclose(fog["near"], near) and math.isclose(fog["far"], far)
+        assert radius < near < far  # clear beyond the radius' own depth: nothing within it is fogged
         # three.js shows the fog colour converted to sRGB, the background image as it is: they must match
         assert tuple(fog["color"]) == _linear_rgb(FOG_RGB) != FOG_RGB
+        assert math.isclose(math.atan2(drop, ahead), FOG_LOOK_DOWN_RAD, abs_tol=1e-3)
+        assert grid["cell_size"] == 0.25  # finer tiles: the few metres in view flow past
     else:
         assert not fog["enabled"]
+        assert math.isclose(math.atan2(drop, ahead), LOOK_DOWN_RAD, abs_tol=1e-3)
+        assert grid["cell_size"] == 0.5
 
 
 def test_touching_a_wall_and_the_heading_reach_the_hud(local_server, admin_headers):
