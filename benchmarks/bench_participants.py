@@ -161,7 +161,13 @@ def drive_round(
     from testkit.server import LiveServer
 
     with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
-        settings = Settings(data_dir=Path(tmp), admin_token=BENCH_ADMIN_TOKEN, hunt_workers=workers)
+        # every simulated participant comes from this machine's address: no per-address socket limit
+        settings = Settings(
+            data_dir=Path(tmp),
+            admin_token=BENCH_ADMIN_TOKEN,
+            hunt_workers=workers,
+            websockets_per_client=100_000,
+        )
         server = LiveServer(settings).start()
         stack.callback(server.stop)
         url, ws_url = server.url, server.ws_url

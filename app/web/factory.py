@@ -42,6 +42,7 @@ from app.web.origin import SameOriginWrites
 from app.web.relay import FIRST_PERSON_VIEW, OBSERVER_VIEW, relay_viser
 from app.web.routing import InstanceCookie
 from app.web.settings import Settings, default_settings
+from app.web.sockets import SocketLimit
 from app.web.uploads import Uploads
 
 log = logging.getLogger("treasurehunt.web")
@@ -161,6 +162,8 @@ def create_app(settings: Settings | None = None, *, warm_hunt_workers: bool = Fa
     app.add_middleware(NoStore)  # outside the Origin check: a refusal is not kept either
     # outermost: a refused write is pinned too (behind a proxy, docs/app.md "Several app instances")
     app.add_middleware(InstanceCookie, worker_id=settings.worker_id)
+    # websockets per client address: before anything else reads a handshake (app.web.sockets)
+    app.add_middleware(SocketLimit, per_client=settings.websockets_per_client)
     app.include_router(pages.router)
     app.include_router(runs.router)
     app.include_router(data.router)

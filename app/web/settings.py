@@ -11,6 +11,7 @@
 | anonymous_runs_per_client | TREASUREHUNT_ANONYMOUS_RUNS_PER_CLIENT | 2 live runs per client (no token) |
 | anonymous_starts_per_window | TREASUREHUNT_ANONYMOUS_STARTS_PER_WINDOW | 12 starts per client (no token)… |
 | anonymous_start_window_s | TREASUREHUNT_ANONYMOUS_START_WINDOW_S | …in any 300 s |
+| websockets_per_client | TREASUREHUNT_WEBSOCKETS_PER_CLIENT | 64 websockets open at once per client address |
 | max_upload_bytes | TREASUREHUNT_MAX_UPLOAD_BYTES | 2 MB per uploaded file (an imported log: 50 times that) |
 | allowed_origins | TREASUREHUNT_ALLOWED_ORIGINS | more origins for websockets (JSON list): a proxy's |
 | worker_id | TREASUREHUNT_WORKER_ID | none; `a`: run ids `a-…`, cookie th_instance=a (several instances) |
@@ -44,6 +45,8 @@ class Settings(BaseSettings):
     anonymous_runs_per_client: int = Field(2, ge=1, le=64)
     anonymous_starts_per_window: int = Field(12, ge=1)
     anonymous_start_window_s: float = Field(300.0, gt=0)
+    # websockets open at once per client address, over every route (app.web.sockets): 2 a participant
+    websockets_per_client: int = Field(64, ge=2, le=100_000)
     max_upload_bytes: int = Field(2_000_000, ge=1_000)
     allowed_origins: list[str] = []
     # with several app instances behind one proxy: each instance's name, put in front of its run ids and
