@@ -86,6 +86,8 @@ HUNT_COLUMNS = (
     "end_reason",
     "steps",
     *(("N_correct" if c == "correct" else c) for c in METRIC_COLUMNS),
+    "max_lag_s",
+    "slowed",
 )
 # Psych-DS asks for every column in variableMeasured; a description (and a unit) makes each one readable.
 VARIABLES: dict[str, tuple[str, str | None]] = {
@@ -184,6 +186,15 @@ VARIABLES: dict[str, tuple[str, str | None]] = {
     "collisions": ("onsets of contact with a wall or obstacle", None),
     "contact_s": ("time in contact with a wall or obstacle", "s"),
     "refused": ("tests the simulator refused (out of reach, already read, over budget, ...)", None),
+    "max_lag_s": (
+        "the hunt's largest lag behind real time: how long after its due time its latest step ran (an "
+        "overloaded server runs a hunt slower than real time); empty for a log without step lags",
+        "s",
+    ),
+    "slowed": (
+        "true when max_lag_s is above the protocol's max_hunt_lag_s: the hunt ran slower than real time",
+        None,
+    ),
 }
 _NOT_KEYWORD = re.compile(r"[^A-Za-z0-9]+")
 _PLAIN = (float, int, str)

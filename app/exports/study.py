@@ -6,7 +6,8 @@
   with its bytes and SHA-256 and its `rows` (CSV, the header row not counted) or `lines` (JSON Lines);
   the Psych-DS keyword labels; counts, notes and warnings (among them each participant with more
   interruptions than the protocol's `max_interruptions`); `ended_by_crash`: every episode a crash of the
-  server cut (end reason `crashed`, its session, participant and file).
+  server cut (end reason `crashed`, its session, participant and file); `slowed_hunts`: every hunt whose
+  steps fell behind real time beyond the protocol's `max_hunt_lag_s` (each step row's `lag_s`), warned.
 - `csv/`: `app.exports.tables.export_csv` of the study's sessions (sessions, episodes, steps, decisions,
   passive_trials), `participants.csv` (`PARTICIPANT_COLUMNS`, the last of them `interruptions`: how many
   passive trials a reload left unanswered and hunts were cut before their end (`stopped`), then
@@ -81,7 +82,7 @@ from app.exports.psychds import (
     passive_cells,
     write_description,
 )
-from app.exports.study_logs import session_group, study_people, study_sessions
+from app.exports.study_logs import max_hunt_lag_s, session_group, study_people, study_sessions
 from app.exports.tables import cell, export_csv, metric_cells, row_cells, study_trial_cells
 from app.store import Store
 from app.store.models import utcnow
@@ -228,6 +229,8 @@ class _Export:
         }
         self.counts = {"passive_trials": 0, "episodes": 0, "steps": 0}
         self.episode_indices: dict[str, list[int]] = {}  # session id -> its episodes' indices (episodes.csv)
+        self.max_lag_s = max_hunt_lag_s(self.study.protocol)
+        self.slowed: list[dict[str, Any]] = []  # hunts past it (the manifest's `slowed_hunts`)
 
     def run(self) -> dict[str, Any]:
         for name in ("csv", "psychds/data", "episodes", "passive"):
@@ -390,9 +393,12 @@ class _Export:
             scenario = (header.get("scenario") or {}).get("id")
             prefix = [session.participant_id, session.id, index, scenario, condition]
             metrics = MetricsAccumulator(header)
+            lag: float | None = None
             for line in episode.steps:
                 row = json.loads(line)
                 metrics.add(row)
+                if isinstance(row.get("lag_s"), (int, float)):
+                    lag = max(lag or 0.0, float(row["lag_s"]))
                 cells = row_cells(session.id, index, row)[2:]  # after session_id and episode
                 data.write(name, ACTIVE_COLUMNS, [*prefix, *cells, *outcome_cells(row)])
             steps = len(episode.steps)
@@ -411,8 +417,15 @@ class _Export:
                     episode.end_reason,
                     steps,
                     *metric_cells(metrics.metrics(episode.end_reason)),
+                    lag,
+                    slowed := lag is not None and lag > self.max_lag_s,
                 ],
             )
+            if slowed:
+                self.slowed.append(
+                    {"session": session.id, "participant": session.participant_id, "index": index,
+                     "max_lag_s": lag, "file": rel}
+                )  # fmt: skip
             self.files[rel] = {"lines": len(episode.lines), "steps": steps}
             self.counts["episodes"] += 1
             self.counts["steps"] += steps
@@ -445,6 +458,13 @@ class _Export:
             for episode in session.get("episodes", [])
             if episode.get("end_reason") == "crashed"
         ]
+        if self.slowed:
+            self.warnings.append(
+                f"{len(self.slowed)} hunt(s) ran slower than real time: their steps fell more than the "
+                f"protocol's max_hunt_lag_s ({self.max_lag_s:g} s) behind (an overloaded server; listed in "
+                "'slowed_hunts', column 'slowed' of the hunts tables): the participant moved slower than "
+                "they should have"
+            )
         if crashed:
             notes.append(
                 f"{len(crashed)} episode(s) ended by a crash of the server (end reason 'crashed'; listed in "
@@ -484,6 +504,7 @@ class _Export:
             ],
             "hidden_draws": HIDDEN_DRAWS,
             "ended_by_crash": crashed,
+            "slowed_hunts": self.slowed,
             "files": listed,
         }
         (self.root / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")

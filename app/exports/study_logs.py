@@ -30,6 +30,7 @@ from typing import Any
 from app.exports.jsonl import episode_lines
 from app.store import Store
 from app.store.records import NoPassiveLog, Participant, SessionSummary, UnknownStudy
+from app.study.protocol import DEFAULT_MAX_HUNT_LAG_S
 from sim.passive_log import PassiveLog
 
 EXPORT_MANIFEST = "manifest.json"
@@ -112,6 +113,14 @@ def study_people(everyone: list[Participant], *, include_pilot: bool = False) ->
         n_deleted=sum(1 for p in everyone if p.deleted),
         n_pilots_left_out=sum(1 for p in everyone if p.pilot and not p.deleted and not include_pilot),
     )
+
+
+def max_hunt_lag_s(protocol: Any) -> float:
+    """The protocol's `max_hunt_lag_s` (its default when the stored document predates it): a hunt whose
+    steps fell further behind real time is flagged slowed (app.study.protocol)."""
+    value = protocol.get("max_hunt_lag_s") if isinstance(protocol, Mapping) else None
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
+    return float(value) if ok else DEFAULT_MAX_HUNT_LAG_S
 
 
 def study_sessions(store: Store, study_id: str) -> list[SessionSummary]:

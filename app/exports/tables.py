@@ -4,7 +4,8 @@ table, its header row always written.
 | file | one row per | columns |
 |---|---|---|
 | sessions.csv | session | `SESSION_COLUMNS` (`meta` as JSON) |
-| episodes.csv | episode | `EPISODE_COLUMNS` (`episode`: the index in its session), `METRIC_COLUMNS` |
+| episodes.csv | episode | `EPISODE_COLUMNS` (`episode`: the index in its session), `METRIC_COLUMNS`, |
+| | | `REALTIME_COLUMNS` (`max_lag_s`) |
 | steps.csv | step row | `STEP_COLUMNS`, flattened from the row's JSON |
 | decisions.csv | observe/classify decision | `DECISION_COLUMNS` |
 | passive_trials.csv | passive trial | `TRIAL_COLUMNS` |
@@ -69,6 +70,8 @@ METRIC_COLUMNS = (
     "contact_s",
     "refused",
 )
+# a participant's hunt: the largest lag behind real time of its steps (their `lag_s`; empty for a robot's)
+REALTIME_COLUMNS = ("max_lag_s",)
 STEP_COLUMNS = (
     "session_id",
     "episode",
@@ -194,6 +197,7 @@ def _episode_rows(rows: TableRows, people: dict[str, tuple[str | None, str | Non
     (one pass over the steps for all episodes; only the accumulators are kept)."""
     head: dict[tuple[str, int], list[Any]] = {}
     acc: dict[tuple[str, int], tuple[MetricsAccumulator, str | None]] = {}
+    lags: dict[tuple[str, int], float] = {}
     for e in rows.episodes():
         header = json.loads(e.header_row)
         participant_id, group = people.get(e.session_id, (None, None))
@@ -216,8 +220,12 @@ def _episode_rows(rows: TableRows, people: dict[str, tuple[str | None, str | Non
     for session_id, index, text in rows.steps():
         entry = acc.get((session_id, index))
         if entry is not None:  # an episode begun after the episodes were read has no row yet
-            entry[0].add(json.loads(text))
-    return [[*head[key], *metric_cells(a.metrics(reason))] for key, (a, reason) in acc.items()]
+            row = json.loads(text)
+            entry[0].add(row)
+            if isinstance(row.get("lag_s"), (int, float)):
+                key = (session_id, index)
+                lags[key] = max(lags.get(key, 0.0), float(row["lag_s"]))
+    return [[*head[key], *metric_cells(a.metrics(reason)), lags.get(key)] for key, (a, reason) in acc.items()]
 
 
 def _write(path: Path, columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> Path:
@@ -252,7 +260,7 @@ def export_csv(store: Store, out_dir: str | Path, session_ids: Sequence[str] | N
             ),
             _write(
                 directory / "episodes.csv",
-                EPISODE_COLUMNS + METRIC_COLUMNS,
+                EPISODE_COLUMNS + METRIC_COLUMNS + REALTIME_COLUMNS,
                 _episode_rows(rows, people),
             ),
             _write(

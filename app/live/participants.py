@@ -35,7 +35,11 @@ frame came seconds after the attachment, and those seconds were the participant'
 starts keys, reveals and classifications do nothing. The first step row records how the clock
 started (`clock`: `started_by` `view_ready` or `grace`, `after_view_s` since the attachment). A
 participant who never reports (or delays it) sees the start view, standing still, for at most the
-grace: so the grace is short.
+grace: so the grace is short. Every step row records `lag_s`: how long after its due time (the clock's
+first step plus k·dt) step k ran. A frame loop that falls behind takes at most 3 steps a frame and then
+lets real time win (the steps it could not take are not taken), so a hunt on a starved machine runs slower
+than real time, and its lag grows by what was skipped: the export flags a hunt whose lag passed the
+protocol's `max_hunt_lag_s` (app.exports.study).
 
 Keys expire: a keys message holds for `KEY_HOLD_S` of the hunt's clock. The page repeats it every
 `KEY_REFRESH_MS` while a key is held; a step scheduled more than `KEY_HOLD_S` after the last keys message
@@ -148,6 +152,7 @@ class Hunt:
         self.attached_at: float | None = None  # wall clock (monotonic) of the first view's attachment
         self.clock: dict[str, Any] | None = None  # how the clock started, for the first step row
         self.clock_started_at: float | None = None  # wall clock (monotonic) of the clock's start
+        self.first_step_at: float | None = None  # when step 0 was due: step k is due k·dt later
         self.last_step_at = 0.0
         self.k = 0
         self.t_s = 0.0
@@ -237,6 +242,7 @@ class Hunt:
         after_view_s = None if self.attached_at is None else round(now - self.attached_at, 3)
         self.clock = {"started_by": started_by, "after_view_s": after_view_s}
         self.clock_started_at = now
+        self.first_step_at = self.next_step_at
         return True
 
     def detach(self, client_id: int) -> None:
@@ -248,6 +254,8 @@ class Hunt:
         row = step_row(result)
         if result.k == 0 and self.clock is not None:
             row["clock"] = self.clock
+        if self.first_step_at is not None:  # how far behind real time the hunt is (module docstring)
+            row["lag_s"] = round(max(0.0, time.monotonic() - self.first_step_at - result.k * self.dt_s), 3)
         self.sink.write(row)
         self.k, self.t_s = result.k + 1, result.t_s
         self.pose, self.obs = result.pose, result.observation

@@ -11,7 +11,8 @@ excluded, not pilots; the counts say how many were left out and why.
 | `passive` | group × phase × deadline | the passive trials: trials, answered, timed out (share), accuracy |
 |  |  | of the answered ones with a 95 % Wilson interval, response-time quartiles; `rts`: every RT |
 | `hunts` | hunt | its participant, group, condition family (none, money, fog, fog+money), world, seed, |
-|  |  | attempt, end reason and `sim.metrics` of its log; `paths` its true poses (at most |
+|  |  | attempt, end reason, `sim.metrics` of its log and its largest lag behind real time (`max_lag_s`; |
+|  |  | `slowed_hunts` counts those past the protocol's `max_hunt_lag_s`); `paths` its true poses (at most |
 |  |  | `PATH_POINTS`, evenly taken) |
 
 A hunt that has ended never changes, so its summary is kept in `ResultsCache` (one per app, on its state)
@@ -30,7 +31,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from app.exports.study_logs import session_group, study_people, study_sessions
+from app.exports.study_logs import max_hunt_lag_s, session_group, study_people, study_sessions
 from app.exports.tables import study_trial_cells
 from app.store import Store
 from app.store.table_rows import TableRows
@@ -69,6 +70,7 @@ HUNT_COLUMNS = (
     "n_targets",
     *HUNT_METRICS,
     "short_path",
+    "max_lag_s",  # the largest lag behind real time of its steps (None: a log without it)
 )
 
 
@@ -247,6 +249,8 @@ def study_results(store: Store, study_id: str, cache: ResultsCache | None = None
         "attention_failures": len(attention_failures),
         "time_taken_min": {"q25": q1, "median": q2, "q75": q3, "n": len(taken)},
         "hunts": len(hunts),
+        # hunts that fell behind real time beyond the protocol's max_hunt_lag_s (an overloaded server)
+        "slowed_hunts": sum((h["max_lag_s"] or 0.0) > max_hunt_lag_s(study.protocol) for h in hunts),
         "passive_trials": sum(c[0] for c in cells.values()),
     }
     return StudyResults(
@@ -286,6 +290,7 @@ def _hunts(
     known = {e.id: cache.get(e.id) for e in episodes if e.end_row is not None}  # taken once: may be evicted
     todo = {e.id: e for e in episodes if known.get(e.id) is None}
     fresh: dict[int, tuple[dict[str, Any], MetricsAccumulator, list[tuple[float, float]]]] = {}
+    lags: dict[int, float] = {}
     for e in todo.values():
         header = json.loads(e.header_row)
         start = header.get("start_pose") or [0.0, 0.0]
@@ -295,6 +300,9 @@ def _hunts(
         row = json.loads(text)
         acc.add(row)
         path.append((float(row["pose"][0]), float(row["pose"][1])))
+        lag = row.get("lag_s")
+        if isinstance(lag, (int, float)):
+            lags[episode_id] = max(lags.get(episode_id, 0.0), float(lag))
     hunts, paths = [], []
     for e in episodes:
         summary = known.get(e.id)
@@ -314,6 +322,7 @@ def _hunts(
                 "n_targets": m.n_targets,
                 **{name: getattr(m, name) for name in HUNT_METRICS},
                 "short_path": m.D_m < ETA_MIN_D_M,
+                "max_lag_s": lags.get(e.id),
             }
             step = max(1, math.ceil(len(path) / PATH_POINTS))
             summary = HuntSummary(

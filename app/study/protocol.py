@@ -8,6 +8,7 @@
      "network_allowance_ms": 250,                # passive answers later than deadline + this: timed out
      "on_interrupt": "repeat" | "skip",          # a trial left by a reload is kept (marked) and then ...
      "max_interruptions": 3,                     # the export warns about a participant with more
+     "max_hunt_lag_s": 1.0,                      # ... and flags a hunt that fell this far behind real time
      "steps": [
        {"kind": "consent", "title": "...", "text": "..."},                 # always the first step
        {"kind": "instructions", "title": "...", "text": "..."},
@@ -49,6 +50,10 @@ interruptions than this (passive trials left unanswered by a reload, hunts cut b
 gains nothing (app.study.steps.passive), but many of them mean a flaky connection or a participant probing
 the task: the warning asks the experimenter to look. The default, 3, lets a participant's connection fail
 once or twice in a session without a warning.
+`max_hunt_lag_s`: a hunt whose steps fell more than this far behind real time (each step row's `lag_s`: an
+overloaded server runs a hunt slower than real time, and the participant moves slower than they should)
+is flagged `slowed` in the export (the hunts table, the manifest's warnings) and on the results page. The
+default, 1 s: a server keeping up lags by under a frame (33 ms); 1 s is a hunt stretched by a second.
 """
 
 from __future__ import annotations
@@ -70,6 +75,7 @@ SHIPPED = ("paper", "demo")  # protocol files in app/study/protocols/
 STEP_KINDS = tuple(KINDS)
 DEFAULT_DISPLAY_NAME = "Online study"
 DEFAULT_MAX_INTERRUPTIONS = 3  # a connection may fail once or twice in a session without a warning
+DEFAULT_MAX_HUNT_LAG_S = 1.0  # a server keeping up lags by under a frame; this is a hunt a second slow
 
 
 class ProtocolError(ValueError):
@@ -112,6 +118,7 @@ class Protocol(Model):
     network_allowance_ms: int = Field(default=250, ge=0, le=10_000)
     on_interrupt: Literal["repeat", "skip"] = "repeat"
     max_interruptions: int = Field(default=DEFAULT_MAX_INTERRUPTIONS, ge=0, le=10_000)
+    max_hunt_lag_s: float = Field(default=DEFAULT_MAX_HUNT_LAG_S, gt=0, le=3600)
     steps: tuple[Step, ...] = Field(min_length=2, max_length=50)
     end_text: str = "Thank you: the study is complete."
     completion: Completion | None = None

@@ -9,6 +9,7 @@ const PEOPLE = [
   ["entered", "entered"], ["consented", "consented"], ["included", "included"], ["finished", "finished"],
   ["excluded", "excluded"], ["pilots_left_out", "pilots (left out)"], ["deleted", "data deleted"],
   ["interrupted", "interrupted"], ["device_warnings", "device warnings"], ["attention_failures", "attention failures"],
+  ["slowed_hunts", "hunts slowed (server behind real time)"],
 ];
 const PLOT_TITLES = { accuracy: "Passive task: accuracy and time-outs", rt: "Passive task: response times", hunts: "Hunts by condition" };
 

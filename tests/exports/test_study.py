@@ -15,7 +15,7 @@ import pytest
 from app.exports import study as study_export
 from app.exports.psychds import ACTIVE_COLUMNS, HUNT_COLUMNS, PASSIVE_COLUMNS, KeywordLabels
 from app.exports.study import PARTICIPANT_COLUMNS, PARTICIPANT_SUMMARY_COLUMNS, export_study
-from app.exports.tables import EPISODE_COLUMNS, METRIC_COLUMNS, TRIAL_COLUMNS
+from app.exports.tables import EPISODE_COLUMNS, METRIC_COLUMNS, REALTIME_COLUMNS, TRIAL_COLUMNS
 from app.store import PassiveTrialRecord, Store, UnknownStudy
 from app.store.rows import read_jsonl
 from sim.episode import Episode
@@ -208,7 +208,7 @@ def test_each_hunt_s_row_names_its_participant_and_group_and_holds_the_metrics_o
     sink.close()
     export_study(store, study["id"], tmp_path / "x")
     header, rows = read_csv(tmp_path / "x" / "csv" / "episodes.csv")
-    assert tuple(header) == EPISODE_COLUMNS + METRIC_COLUMNS
+    assert tuple(header) == EPISODE_COLUMNS + METRIC_COLUMNS + REALTIME_COLUMNS
     episodes = {
         (r["participant_id"], r["episode"]): r for r in (dict(zip(header, r, strict=True)) for r in rows)
     }
@@ -271,6 +271,37 @@ def test_each_participant_s_interruptions_are_counted_and_too_many_warned_about(
     )
     manifest = json.loads(exported.manifest.read_text(encoding="utf-8"))
     assert manifest["warnings"] == [warning]
+
+
+def test_a_hunt_that_fell_behind_real_time_is_flagged_slowed_and_warned_about(store, keyboard_logs, tmp_path):
+    """An overloaded server ran a participant's hunt slower than real time: its step rows' `lag_s` reach
+    2.5 s, past the protocol's max_hunt_lag_s (2 s here); another hunt kept up (lag 0.03 s). The export
+    says which in the hunts tables (`max_lag_s`, `slowed`), in episodes.csv and in the manifest."""
+    study_id = store.create_study("overload", {"id": "mine", "max_hunt_lag_s": 2.0})
+    _, slow = participant_session(store, study_id, PIDS["a"], "750ms", [trial(0, "test")], [])
+    _, steady = participant_session(store, study_id, PIDS["b"], "750ms", [trial(0, "test", "b")], [])
+    for session, lag in ((slow, 2.5), (steady, 0.03)):
+        sink = store.episode_sink(session, 0)
+        for row in keyboard_logs["none"]:
+            sink.write(dict(row, lag_s=lag) if "pose" in row else row)
+        sink.close()
+    exported = export_study(store, study_id, tmp_path / "x")
+    manifest = json.loads(exported.manifest.read_text(encoding="utf-8"))
+    assert [(h["session"], h["max_lag_s"]) for h in manifest["slowed_hunts"]] == [(slow, 2.5)]
+    (warning,) = [w for w in manifest["warnings"] if "slower than real time" in w]
+    assert warning.startswith("1 hunt(s) ran slower than real time") and "max_hunt_lag_s (2 s)" in warning
+    header, rows = read_csv(tmp_path / "x" / "csv" / "episodes.csv")
+    lag = {r[header.index("session_id")]: r[header.index("max_lag_s")] for r in rows}
+    assert lag == {slow: "2.5", steady: "0.03"}
+    hunts = sorted((tmp_path / "x" / "psychds" / "data").glob("*task-hunts*"))
+    flagged = {}
+    for path in hunts:
+        header, (row,) = read_csv(path)
+        flagged[row[header.index("session_id")]] = (
+            row[header.index("max_lag_s")],
+            row[header.index("slowed")],
+        )
+    assert flagged == {slow: ("2.5", "true"), steady: ("0.03", "false")}
 
 
 def test_the_psychds_dataset_follows_the_specification(store, study, tmp_path, keyboard_logs):

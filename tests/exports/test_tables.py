@@ -9,6 +9,7 @@ from app.exports.tables import (
     DECISION_COLUMNS,
     EPISODE_COLUMNS,
     METRIC_COLUMNS,
+    REALTIME_COLUMNS,
     SESSION_COLUMNS,
     STEP_COLUMNS,
     TRIAL_COLUMNS,
@@ -44,7 +45,7 @@ def test_every_table_is_written_with_its_header_and_its_rows(store, two_episode_
     assert n_decisions > 0
     expected = {
         "sessions.csv": (SESSION_COLUMNS, 2),
-        "episodes.csv": (EPISODE_COLUMNS + METRIC_COLUMNS, 2),
+        "episodes.csv": (EPISODE_COLUMNS + METRIC_COLUMNS + REALTIME_COLUMNS, 2),
         "steps.csv": (STEP_COLUMNS, n_steps),
         "decisions.csv": (DECISION_COLUMNS, n_decisions),
         "passive_trials.csv": (TRIAL_COLUMNS, 3),

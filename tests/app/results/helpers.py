@@ -16,13 +16,22 @@ from strategies.registry import make_strategy
 CONDITIONS = ("none", "money", "fog")
 
 
-def hunt_rows(condition: str, seed: int, seconds: int = 4, attempt: int = 0) -> list[dict]:
-    """A real hunt of `seconds` (ended `time_up`) in a condition family, logged as a participant's."""
+SLOWED_LAG_S = 3.0  # the slowed hunt's last step: 3 s behind real time (the paper protocol flags > 1 s)
+
+
+def hunt_rows(
+    condition: str, seed: int, seconds: int = 4, attempt: int = 0, final_lag_s: float = 0.02
+) -> list[dict]:
+    """A real hunt of `seconds` (ended `time_up`) in a condition family, logged as a participant's: each
+    step's lag behind real time growing to `final_lag_s` (a server keeping up: a few ms)."""
     name = f"time={seconds}" if condition == "none" else f"{condition}+time={seconds}"
     memory = MemoryLog()
     run_episode(Episode(load_scenario("lab-1"), name, seed), make_strategy("adaptive-switch"), log=memory)
     memory.rows[0]["agent"] = {"name": "keyboard", "params": {}}
     memory.rows[0]["study_trial"] = {"step": 5, "trial": 0, "attempt": attempt}
+    steps = [row for row in memory.rows if "pose" in row]
+    for i, row in enumerate(steps):
+        row["lag_s"] = round(final_lag_s * (i + 1) / len(steps), 3)
     return memory.rows
 
 
@@ -64,7 +73,8 @@ class Built:
 def build_study(store: Store, n: int = 4, hunts: bool = True) -> Built:
     """`n` participants (half in 500ms, half in no-pressure), each 4 training and 6 test trials and, with
     `hunts`, one hunt per condition; the first was interrupted once (a cut hunt, repeated), the second failed
-    an attention check and got a device warning, and one more each excluded and pilot (left out)."""
+    an attention check and got a device warning, the third's money hunt ran 3 s behind real time (slowed),
+    and one more each excluded and pilot (left out)."""
     built = Built(store.create_study("results", load_protocol("paper").to_document()))
     for i in range(n + 2):
         group = "500ms" if i % 2 == 0 else "no-pressure"
@@ -89,7 +99,8 @@ def build_study(store: Store, n: int = 4, hunts: bool = True) -> Built:
         index = 0
         if hunts:
             for c, condition in enumerate(CONDITIONS):
-                rows = hunt_rows(condition, seed=10 * i + c)
+                slowed = i == 2 and condition == "money"  # an overloaded server: 3 s behind at the end
+                rows = hunt_rows(condition, seed=10 * i + c, final_lag_s=SLOWED_LAG_S if slowed else 0.02)
                 if i == 0 and condition == "fog":  # cut after 10 steps, then repeated
                     sink = store.episode_sink(session, index)
                     for row in rows[:11]:

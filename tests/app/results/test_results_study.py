@@ -16,7 +16,7 @@ from app.results.study import (
 from app.store import UnknownStudy
 from sim.log import parse_rows
 from sim.metrics import metrics_from_log
-from tests.app.results.helpers import CONDITIONS, build_study, hunt_rows
+from tests.app.results.helpers import CONDITIONS, SLOWED_LAG_S, build_study, hunt_rows
 
 
 def test_the_counts_leave_out_the_excluded_and_pilots_and_say_who_had_trouble(store):
@@ -35,6 +35,17 @@ def test_the_counts_leave_out_the_excluded_and_pilots_and_say_who_had_trouble(st
     assert (people["interrupted"], people["device_warnings"], people["attention_failures"]) == (1, 1, 1)
     assert people["time_taken_min"]["n"] == 4 and people["time_taken_min"]["median"] >= 0
     assert people["hunts"] == 4 * 3 + 1 and people["passive_trials"] == 4 * 10
+
+
+def test_a_hunt_that_fell_behind_real_time_is_counted_slowed_with_its_lag(store):
+    """The third participant's money hunt ran on an overloaded server: its steps fell 3 s behind real time
+    (their `lag_s`), past the paper protocol's max_hunt_lag_s (1 s); the others kept up (20 ms)."""
+    built = build_study(store, n=4)
+    results = study_results(store, built.study)
+    assert results.people["slowed_hunts"] == 1
+    lags = {(h["participant_id"], h["condition"], h["attempt"]): h["max_lag_s"] for h in results.hunts}
+    assert lags.pop((built.participants[2], "money", 0)) == SLOWED_LAG_S
+    assert max(lags.values()) == 0.02  # (the cut hunt stopped before its lag reached that)
 
 
 def test_the_passive_table_has_one_row_per_group_phase_and_deadline(store):

@@ -111,6 +111,9 @@ def test_a_page_that_reports_its_first_frame_late_gets_its_full_time_from_then(
     assert report_after_s <= clock["after_view_s"] < report_after_s + 1.0, clock
     assert all("clock" not in s for s in log.steps[1:])
     assert len(log.steps) == round(HORIZON_S / log.header["dt_s"])
+    # every step says how long after its due time it ran (the export flags a hunt that fell behind)
+    lags = [s["lag_s"] for s in log.steps]
+    assert all(isinstance(lag, float) and 0 <= lag < HORIZON_S for lag in lags), lags[:5]
     assert log.steps[0]["action"]["v_mps"] == 0 and log.steps[0]["test"] is None  # the early keys/reveal
 
 
