@@ -251,40 +251,50 @@ def write_passive_log(
     return len(lines) - 1
 
 
+def _header(row: Any, path: Path, lineno: int) -> Mapping[str, Any]:
+    if not isinstance(row, Mapping):
+        raise ValueError(f"{path}:{lineno}: the header must be a JSON object")
+    if row.get("type") == "header":
+        raise ValueError(
+            f"{path}: this is an episode log ({row.get('schema')!r}), not a passive log ({PASSIVE_SCHEMA})"
+        )
+    _check_header(row, f"{path}:{lineno}")
+    return row
+
+
+def _trial(row: Any, path: Path, lineno: int, n_cues: int) -> PassiveTrialRecord:
+    if not isinstance(row, Mapping) or row.get("type") != "passive_trial":
+        kind = row.get("type") if isinstance(row, Mapping) else type(row).__name__
+        raise ValueError(f"{path}:{lineno}: expected a passive_trial row, got {kind!r}")
+    try:
+        trial = PassiveTrialRecord.from_row(row)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{path}:{lineno}: {exc}") from None
+    if len(trial.left_cues) != n_cues:
+        raise ValueError(f"{path}:{lineno}: {len(trial.left_cues)} cues, the header names {n_cues}")
+    return trial
+
+
 def read_passive_log(path: str | Path) -> PassiveLog:
     """Read one passive log. Errors name the file and line: an empty file, another schema (an episode
     log, say), a bad row, or a trial whose cue count differs from the header's."""
     path = Path(path)
-    rows: list[tuple[int, Any]] = []
-    with path.open(encoding="utf-8") as fh:
+    header: Any = None
+    n_cues = 0
+    trials = []
+    with path.open(encoding="utf-8") as fh:  # a row at a time: each trial's dict is dropped once read
         for lineno, line in enumerate(fh, 1):
             if not line.strip():
                 continue
             try:
-                rows.append((lineno, json.loads(line)))
+                row = json.loads(line)
             except json.JSONDecodeError as exc:
                 raise ValueError(f"{path}:{lineno}: not JSON ({exc.msg})") from None
-    if not rows:
+            if header is None:
+                header = _header(row, path, lineno)
+                n_cues = len(header["cues"])
+                continue
+            trials.append(_trial(row, path, lineno, n_cues))
+    if header is None:
         raise ValueError(f"{path}: empty file, expected a passive log ({PASSIVE_SCHEMA})")
-    lineno, header = rows[0]
-    if not isinstance(header, Mapping):
-        raise ValueError(f"{path}:{lineno}: the header must be a JSON object")
-    if header.get("type") == "header":
-        raise ValueError(
-            f"{path}: this is an episode log ({header.get('schema')!r}), not a passive log ({PASSIVE_SCHEMA})"
-        )
-    _check_header(header, f"{path}:{lineno}")
-    n_cues = len(header["cues"])
-    trials = []
-    for lineno, row in rows[1:]:
-        if not isinstance(row, Mapping) or row.get("type") != "passive_trial":
-            kind = row.get("type") if isinstance(row, Mapping) else type(row).__name__
-            raise ValueError(f"{path}:{lineno}: expected a passive_trial row, got {kind!r}")
-        try:
-            trial = PassiveTrialRecord.from_row(row)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{path}:{lineno}: {exc}") from None
-        if len(trial.left_cues) != n_cues:
-            raise ValueError(f"{path}:{lineno}: {len(trial.left_cues)} cues, the header names {n_cues}")
-        trials.append(trial)
     return PassiveLog(header=header, trials=tuple(trials), source=str(path))

@@ -190,6 +190,24 @@ def test_recover_with_times_that_scale_with_the_deadline_recovers_lambda_on_a_po
     capsys.readouterr()
 
 
+def test_more_passive_logs_than_the_fit_holds_at_once_is_one_line_naming_the_limit(
+    logs, tmp_path, capsys, monkeypatch
+):
+    """The trials are held in memory while the fit runs: past MAX_PASSIVE_LOG_BYTES of logs it refuses
+    before reading a row, saying how to fit the participants in parts."""
+    from app.commands.fit import logs as logs_module
+
+    size = sum(p.stat().st_size for p in logs[:2])
+    monkeypatch.setattr(logs_module, "MAX_PASSIVE_LOG_BYTES", size - 1)
+    message = _error(
+        capsys, ["fit", "passive", str(logs[0]), str(logs[1]), "--out", str(tmp_path / "f.json")]
+    )
+    assert "fit passive reads at most" in message and "in parts" in message
+    assert not (tmp_path / "f.json").exists()
+    monkeypatch.setattr(logs_module, "MAX_PASSIVE_LOG_BYTES", size)
+    assert main(["fit", "passive", str(logs[0]), str(logs[1]), "--out", str(tmp_path / "f.json")]) == 0
+
+
 def test_recover_checks_its_options(tmp_path, capsys):
     out = tmp_path / "rec"
     assert "--agents" in _error(capsys, ["fit", "recover", "passive", "--agents", "0", "--out", out])

@@ -193,6 +193,11 @@ def whose(paths: Sequence[Path], labels: Mapping | None) -> list[str | None]:
     return [labels[p].participant if p in labels else None for p in paths]
 
 
+# What `fit passive` reads at once: its trials are held in memory while it fits, ~4 bytes per byte of log
+# (a 100 MB log: 517 MB resident, docs/results.md); the limit keeps that near 2 GB
+MAX_PASSIVE_LOG_BYTES = 500_000_000
+
+
 def load_passive_logs(
     paths: list[Path], labels: Mapping | None = None, progress: FitProgress | None = None
 ) -> list:
@@ -202,6 +207,14 @@ def load_passive_logs(
     from sim.passive_log import read_passive_log
     from strategies.fit.passive import check_trial
 
+    total = sum(Path(p).stat().st_size for p in paths)
+    if total > MAX_PASSIVE_LOG_BYTES:
+        raise ValueError(
+            f"the passive logs given are {total / 1e6:.0f} MB in all; fit passive reads at most "
+            f"{MAX_PASSIVE_LOG_BYTES / 1e6:.0f} MB at once (its memory grows ~4 MB a MB of log: 100 MB took "
+            "517 MB; a paper-protocol participant's log is ~0.2 MB, so that is ~2,500 participants): fit the "
+            "participants in parts (study:ID --participants ...)"
+        )
     logs = []
     for path in (progress or FitProgress(None)).over(paths, "reading logs", "file", whose(paths, labels)):
         log = read_passive_log(path)
