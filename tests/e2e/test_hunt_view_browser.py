@@ -219,13 +219,15 @@ def test_the_hunt_view_shows_nothing_of_viser_at_any_size(browser, local_app_ser
             assert text.strip() == "", f"text over the view at {width}×{height}: {text!r}"
         if condition == "fog":  # turn away until the object is at the view's edge (S_I is ±30°, a 4:3
             # view ±27.5°), still in reach: the page points to it
+            # A tap turns a step or two (9° each; more when a loaded machine delivers the key-up late)
+            # and the arrow's window is ~10° wide: tap right while the object is in reach, left once it
+            # is out, until the arrow shows.
             page.set_viewport_size({"width": 800, "height": 600})
-            for _ in range(20):
-                hold(page, "ArrowRight", 50)
-                time.sleep(0.4)
-                if page.is_visible("#reach-marker") or page.evaluate(
-                    "() => document.querySelector('#reveal').disabled"
-                ):
+            for _ in range(40):
+                out = page.evaluate("() => document.querySelector('#reveal').disabled")
+                hold(page, "ArrowLeft" if out else "ArrowRight", 50)
+                time.sleep(0.5)
+                if page.is_visible("#reach-marker"):
                     break
             assert page.is_visible("#reach-marker"), "the object at the view's edge was never pointed to"
             assert page.inner_text("#reach-marker").startswith("◀ ") and "in reach" in page.inner_text(
