@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from app.commands.fit.logs import load_passive_logs
+from app.commands.fit.passive.command import add_recover_arguments
 from app.commands.fit.passive.recovery import run_recover, trial_records
 from sim.passive_log import passive_header, write_passive_log
 from strategies.fit.passive import FitTables, PairModel, fit_passive, simulate_heuristic_agent
@@ -94,14 +95,12 @@ def main() -> None:
     recover = []
     for r in range(args.recover_repeats):
         with tempfile.TemporaryDirectory() as tmp:
-            ns = argparse.Namespace(
-                agents=args.agents,
-                seed=r,
-                out=Path(tmp) / "rec",
-                gamma_min=0.2,
-                lapse_max=0.2,
-                validities=None,
-            )
+            # the command's own options at their defaults (a Namespace written out here went stale
+            # when the response-time options came)
+            options = argparse.ArgumentParser()
+            add_recover_arguments(options)
+            ns = options.parse_args([])
+            ns.agents, ns.seed, ns.out = args.agents, r, Path(tmp) / "rec"
             start = _clock()
             with (
                 open(os.devnull, "w") as devnull,

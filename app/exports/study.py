@@ -83,7 +83,7 @@ from app.exports.psychds import (
     write_description,
 )
 from app.exports.study_logs import max_hunt_lag_s, session_group, study_people, study_sessions
-from app.exports.tables import cell, export_csv, metric_cells, row_cells, study_trial_cells
+from app.exports.tables import cell, export_csv, metric_cells, row_cells, study_trial_cells, with_lag
 from app.store import Store
 from app.store.models import utcnow
 from app.store.records import NoPassiveLog, Participant, SessionSummary, Study, UnknownStudy
@@ -397,8 +397,7 @@ class _Export:
             for line in episode.steps:
                 row = json.loads(line)
                 metrics.add(row)
-                if isinstance(row.get("lag_s"), (int, float)):
-                    lag = max(lag or 0.0, float(row["lag_s"]))
+                lag = with_lag(lag, row)
                 cells = row_cells(session.id, index, row)[2:]  # after session_id and episode
                 data.write(name, ACTIVE_COLUMNS, [*prefix, *cells, *outcome_cells(row)])
             steps = len(episode.steps)

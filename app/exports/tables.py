@@ -72,6 +72,16 @@ METRIC_COLUMNS = (
 )
 # a participant's hunt: the largest lag behind real time of its steps (their `lag_s`; empty for a robot's)
 REALTIME_COLUMNS = ("max_lag_s",)
+
+
+def with_lag(largest: float | None, row: dict[str, Any]) -> float | None:
+    """The largest step lag so far (None: none seen yet), with this step row's `lag_s` if it has one."""
+    lag = row.get("lag_s")
+    if isinstance(lag, (int, float)) and not isinstance(lag, bool):
+        return max(largest or 0.0, float(lag))
+    return largest
+
+
 STEP_COLUMNS = (
     "session_id",
     "episode",
@@ -197,7 +207,7 @@ def _episode_rows(rows: TableRows, people: dict[str, tuple[str | None, str | Non
     (one pass over the steps for all episodes; only the accumulators are kept)."""
     head: dict[tuple[str, int], list[Any]] = {}
     acc: dict[tuple[str, int], tuple[MetricsAccumulator, str | None]] = {}
-    lags: dict[tuple[str, int], float] = {}
+    lags: dict[tuple[str, int], float | None] = {}
     for e in rows.episodes():
         header = json.loads(e.header_row)
         participant_id, group = people.get(e.session_id, (None, None))
@@ -222,9 +232,7 @@ def _episode_rows(rows: TableRows, people: dict[str, tuple[str | None, str | Non
         if entry is not None:  # an episode begun after the episodes were read has no row yet
             row = json.loads(text)
             entry[0].add(row)
-            if isinstance(row.get("lag_s"), (int, float)):
-                key = (session_id, index)
-                lags[key] = max(lags.get(key, 0.0), float(row["lag_s"]))
+            lags[(session_id, index)] = with_lag(lags.get((session_id, index)), row)
     return [[*head[key], *metric_cells(a.metrics(reason)), lags.get(key)] for key, (a, reason) in acc.items()]
 
 

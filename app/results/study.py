@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from app.exports.study_logs import max_hunt_lag_s, session_group, study_people, study_sessions
-from app.exports.tables import study_trial_cells
+from app.exports.tables import study_trial_cells, with_lag
 from app.store import Store
 from app.store.table_rows import TableRows
 from sim.metrics import ETA_MIN_D_M, MetricsAccumulator
@@ -290,7 +290,7 @@ def _hunts(
     known = {e.id: cache.get(e.id) for e in episodes if e.end_row is not None}  # taken once: may be evicted
     todo = {e.id: e for e in episodes if known.get(e.id) is None}
     fresh: dict[int, tuple[dict[str, Any], MetricsAccumulator, list[tuple[float, float]]]] = {}
-    lags: dict[int, float] = {}
+    lags: dict[int, float | None] = {}
     for e in todo.values():
         header = json.loads(e.header_row)
         start = header.get("start_pose") or [0.0, 0.0]
@@ -300,9 +300,7 @@ def _hunts(
         row = json.loads(text)
         acc.add(row)
         path.append((float(row["pose"][0]), float(row["pose"][1])))
-        lag = row.get("lag_s")
-        if isinstance(lag, (int, float)):
-            lags[episode_id] = max(lags.get(episode_id, 0.0), float(lag))
+        lags[episode_id] = with_lag(lags.get(episode_id), row)
     hunts, paths = [], []
     for e in episodes:
         summary = known.get(e.id)

@@ -12,7 +12,6 @@ sees it, and counted free again when it closes.
 
 from __future__ import annotations
 
-import threading
 from collections import Counter
 
 from starlette.types import ASGIApp, Receive, Scope, Send
@@ -24,22 +23,20 @@ class SocketLimit:
     def __init__(self, app: ASGIApp, *, per_client: int) -> None:
         self.app = app
         self.per_client = per_client
-        self._open: Counter[str] = Counter()  # this app's open sockets per client address
-        self._lock = threading.Lock()
+        # this app's open sockets per client address (touched on the event loop only, between awaits)
+        self._open: Counter[str] = Counter()
 
     def open_sockets(self, client: str) -> int:
-        with self._lock:
-            return self._open[client]
+        return self._open[client]
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "websocket":
             await self.app(scope, receive, send)
             return
         client = (scope.get("client") or ("unknown", 0))[0]
-        with self._lock:
-            admitted = self._open[client] < self.per_client
-            if admitted:
-                self._open[client] += 1
+        admitted = self._open[client] < self.per_client
+        if admitted:
+            self._open[client] += 1
         if not admitted:
             message = await receive()  # the handshake's websocket.connect: answered with a refusal
             if message["type"] == "websocket.connect":
@@ -48,7 +45,6 @@ class SocketLimit:
         try:
             await self.app(scope, receive, send)
         finally:
-            with self._lock:
-                self._open[client] -= 1
-                if not self._open[client]:
-                    del self._open[client]
+            self._open[client] -= 1
+            if not self._open[client]:
+                del self._open[client]

@@ -305,16 +305,14 @@ def _action_route(action: Action[Any]) -> Callable[..., Awaitable[dict[str, Any]
     ) -> dict[str, Any]:
         return await run_in_threadpool(runner.act, participant, action, body)
 
-    async def any_page(
-        participant: ParticipantDep, runner: RunnerDep, body: In | None = None
-    ) -> dict[str, Any]:
-        return await run_in_threadpool(runner.act, participant, action, body)
-
-    if action.path in ANY_PAGE_ACTIONS:
-        endpoint = any_page
-
     signature = inspect.signature(endpoint)
-    parameters = [p for p in signature.parameters.values() if p.name != "body"]
+    # FastAPI reads the dependencies from the signature too: an action any page may send drops the check
+    who = ParticipantDep if action.path in ANY_PAGE_ACTIONS else LiveParticipantDep
+    parameters = [
+        p.replace(annotation=who) if p.name == "participant" else p
+        for p in signature.parameters.values()
+        if p.name != "body"
+    ]
     if action.body is not None:  # FastAPI reads the body's model from the signature
         parameters.append(inspect.Parameter("body", inspect.Parameter.KEYWORD_ONLY, annotation=action.body))
     endpoint.__signature__ = signature.replace(parameters=parameters)  # type: ignore[attr-defined]

@@ -87,7 +87,7 @@ def run_recover(args: argparse.Namespace) -> int:
         from strategies.fit.passive.rt import RtParams, simulate_rts, simulate_rts_scaled
 
         rt_params = RtParams(args.rt_t0_ms, args.rt_ms_per_feature, args.rt_sd_ms)
-    noise = getattr(args, "rt_noise", "additive")
+    noise = args.rt_noise
     cue_rows = [{"name": c.name, "values": list(c.values), "validity": c.validity} for c in cues]
     rng = np.random.default_rng(args.seed)
     truth: dict[str, dict] = {}
@@ -132,7 +132,7 @@ def run_recover(args: argparse.Namespace) -> int:
         write_passive_log(path, header, trial_records(trials, answers, rts))
         paths.append(path)
 
-    form = getattr(args, "rt_form", "auto")
+    form = args.rt_form
     result = fit_passive(
         load_passive_logs(paths),
         each=lambda groups: FitProgress(None).over(groups, "fit", "group"),
