@@ -2,6 +2,7 @@
 
     treasurehunt fit passive|money|lag|fog LOGS... --out params.json [--figures DIR]
     treasurehunt fit recover passive|money|lag|fog --agents N --seed S --out DIR
+    treasurehunt fit design [PROTOCOL] --out DIR     (recovery against the data per participant)
 
 LOGS are any mix of
 - JSON Lines files (episode logs, several episodes a file; passive logs, one a file);
@@ -34,23 +35,11 @@ Modules import their heavy dependencies inside `run_*`, so that `treasurehunt --
 from __future__ import annotations
 
 import argparse
-from importlib import import_module
 from pathlib import Path
 
+from app.commands.fit import design
+from app.commands.fit.analyses import ANALYSES, add_recover_parser, analysis_module
 from app.commands.import_cmd import add_database_options
-from app.commands.options import nonnegative_int
-
-ANALYSES = {
-    "passive": "passive task: decision-model enumeration over cue subsets and λ of the heuristics, from "
-    "choices and, assuming RT = t0 + k·features read + noise (not in the paper), from response times",
-    "money": "maximum-entropy IRL of the weights ω_B, ω_D, ω_J under money pressure",
-    "lag": "observation-lag model tests (lag m+1 against m, m = 1..10)",
-    "fog": "AdaptiveSwitch and ForwardExplore parameters by maximum likelihood under fog",
-}
-
-
-def _module(analysis: str):
-    return import_module(f"app.commands.fit.{analysis}")
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -74,7 +63,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         p.add_argument("--figures", type=Path, default=None, help="write figures and tables into this folder")
         add_database_options(p)
         add_study_options(p)
-        module = _module(name)
+        module = analysis_module(name)
         module.add_fit_arguments(p)
         p.set_defaults(handler=_reading_sessions(module.run_fit))
     recover = analyses.add_parser(
@@ -86,14 +75,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     which = recover.add_subparsers(dest="recover_analysis", required=True, metavar="ANALYSIS")
     for name, help_text in ANALYSES.items():
         p = which.add_parser(name, help=f"recovery of: {help_text}", description=f"Recovery of: {help_text}")
-        p.add_argument("--agents", type=int, default=50, help="number of simulated agents (default 50)")
-        p.add_argument(
-            "--seed", type=nonnegative_int, default=0, help="seed of the drawn parameters (default 0)"
-        )
-        p.add_argument("--out", type=Path, required=True, help="output folder (CSV, JSON, PNG)")
-        module = _module(name)
-        module.add_recover_arguments(p)
-        p.set_defaults(handler=module.run_recover)
+        add_recover_parser(p, name)
+    design.add_parser(analyses)
 
 
 def add_study_options(p: argparse.ArgumentParser) -> None:

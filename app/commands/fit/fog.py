@@ -94,6 +94,12 @@ def add_recover_arguments(parser: argparse.ArgumentParser) -> None:
         "--condition", default="fog", help="condition of the episodes (default fog; e.g. fog+time=300)"
     )
     parser.add_argument(
+        "--horizon-s",
+        type=float,
+        default=None,
+        help="each episode's horizon in seconds, as a protocol's hunt sets it (default: the condition's)",
+    )
+    parser.add_argument(
         "--jobs", type=positive_int, default=None, help="worker processes (default: 2 or fewer)"
     )
 
@@ -384,6 +390,8 @@ def _draw_agents(n_adaptive: int, n_forward: int, seed: int, avoid_k=()) -> list
 
 def recover_agent(task: dict) -> dict:
     """Simulate one agent's episodes through the normal episode/log path, fit both models (a worker)."""
+    from dataclasses import replace
+
     from sim.episode import Episode
     from sim.log import MemoryLog, parse_rows
     from sim.runner import run_episode
@@ -400,6 +408,8 @@ def recover_agent(task: dict) -> dict:
     episodes = []
     for e in range(task["episodes"]):
         scenario = load_scenario(task["scenarios"][(agent["agent"] + e) % len(task["scenarios"])])
+        if task["horizon_s"] is not None:
+            scenario = replace(scenario, limits=replace(scenario.limits, horizon_s=task["horizon_s"]))
         seed = task["seed"] * 100003 + agent["agent"] * 101 + e
         strategy = make_strategy(agent["model"], params=params)
         memory = MemoryLog()
@@ -454,6 +464,8 @@ def run_recover(args: argparse.Namespace) -> int:
 
     if not Condition.parse(args.condition).fog:
         raise ValueError(f"--condition must include fog, got {args.condition!r}")
+    if args.horizon_s is not None and not args.horizon_s > 0:
+        raise ValueError(f"--horizon-s must be > 0, got {args.horizon_s}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     from strategies.fit.fog_defaults import DEFAULT_K_GRID
@@ -466,6 +478,7 @@ def run_recover(args: argparse.Namespace) -> int:
         "seed": args.seed,
         "k_grid": sorted(set(args.k_grid)),
         "lapse": args.lapse,
+        "horizon_s": args.horizon_s,
     }
     jobs = args.jobs or min(2, os.cpu_count() or 1)
     started = time.perf_counter()
@@ -496,26 +509,38 @@ def run_recover(args: argparse.Namespace) -> int:
 def _recovery_summary(rows: list[dict], common: dict, elapsed: float, jobs: int) -> dict:
     import numpy as np
 
-    def stats(true, fit, log=False):
+    def stats(true, fit, log=False, flagged=None):
         t, f = np.array(true, dtype=float), np.array(fit, dtype=float)
         if log:
             t, f = np.log(t), np.log(f)
         r = float(np.corrcoef(t, f)[0, 1]) if len(t) > 2 and t.std() > 0 and f.std() > 0 else float("nan")
-        return {
+        out = {
             "n": len(t),
             "pearson_r": r,
             "bias": float((f - t).mean()) if len(t) else float("nan"),
             "scale": "log" if log else "linear",
         }
+        if flagged is not None:  # the fit gives no interval: how often it says the data cannot tell
+            out["flagged"] = sum(flagged) / len(flagged) if flagged else float("nan")
+        return out
+
+    def flagged(rows, parameter, column="flags_adaptive_switch"):
+        return [any(f.split(" ")[0] == parameter for f in r[column].split(";") if f) for r in rows]
 
     a = [r for r in rows if r["model"] == "adaptive-switch"]
     fw = [r for r in rows if r["model"] == "forward-explore"]
     params = {}
     if a:
-        params["K"] = stats([r["K"] for r in a], [r["fit_K"] for r in a])
-        params["b_ratio"] = stats([r["true_b_ratio"] for r in a], [r["fit_b_ratio"] for r in a])
-        params["gamma"] = stats([r["gamma"] for r in a], [r["fit_gamma"] for r in a])
-        params["beta"] = stats([r["beta"] for r in a], [r["fit_beta"] for r in a], log=True)
+        params["K"] = stats([r["K"] for r in a], [r["fit_K"] for r in a], flagged=flagged(a, "K"))
+        params["b_ratio"] = stats(
+            [r["true_b_ratio"] for r in a], [r["fit_b_ratio"] for r in a], flagged=flagged(a, "b_ratio")
+        )
+        params["gamma"] = stats(
+            [r["gamma"] for r in a], [r["fit_gamma"] for r in a], flagged=flagged(a, "gamma")
+        )
+        params["beta"] = stats(
+            [r["beta"] for r in a], [r["fit_beta"] for r in a], log=True, flagged=flagged(a, "beta")
+        )
     if fw:
         params["turn_probability"] = stats(
             [r["turn_probability"] for r in fw], [r["fit_turn_probability"] for r in fw], log=True

@@ -384,6 +384,19 @@ def add_recover_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="do not give the agents the obstacle map (they map walls from their depth rays; slower)",
     )
+    parser.add_argument(
+        "--horizon-s",
+        type=float,
+        default=None,
+        help="each episode's horizon in seconds, as a protocol's hunt sets it (default: the condition's)",
+    )
+    parser.add_argument(
+        "--bootstrap",
+        type=nonnegative_int,
+        default=0,
+        help="bootstrap resamples of each agent's fit (default 0: no intervals); with them, recovery.json "
+        "says how often the true value lies in the 95 %% interval (an agent needs 5 episodes for one)",
+    )
 
 
 def _draw(rng: Any) -> dict[str, float]:
@@ -402,6 +415,8 @@ def _true_quantities(t: dict[str, float]) -> list[float]:
 
 
 def run_recover(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     import numpy as np
     from tqdm import tqdm
 
@@ -418,6 +433,10 @@ def run_recover(args: argparse.Namespace) -> int:
     if args.episodes_per_agent < 1:
         raise ValueError(f"--episodes-per-agent must be >= 1, got {args.episodes_per_agent}")
     scenario = load_scenario(args.scenario)
+    if args.horizon_s is not None:
+        if not args.horizon_s > 0:
+            raise ValueError(f"--horizon-s must be > 0, got {args.horizon_s}")
+        scenario = replace(scenario, limits=replace(scenario.limits, horizon_s=args.horizon_s))
     logs_dir = args.logs if args.logs is not None else args.out / "logs"
     logs_dir.mkdir(parents=True, exist_ok=True)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -433,7 +452,9 @@ def run_recover(args: argparse.Namespace) -> int:
                 run_episode(episode, make_strategy("softmax-money", params=truth), log=writer)
         logs = load_episode_logs([path])
         decisions = [d for n, log in enumerate(logs) for d in decisions_from_log(log, n)]
-        fit = fit_decisions(decisions, condition=args.condition, n_bootstrap=0)
+        fit = fit_decisions(
+            decisions, condition=args.condition, n_bootstrap=args.bootstrap, seed=args.seed + i
+        )
         agents.append((truth, fit, sum(len(log.steps) for log in logs), fit.n_reading_decisions))
     true = np.array([_true_quantities(t) for t, _, _, _ in agents])
     recovered = np.array([[*f.beta, f.I_IG, f.I_IC] for _, f, _, _ in agents])
@@ -471,7 +492,10 @@ def run_recover(args: argparse.Namespace) -> int:
                 "seed": args.seed,
                 "true_ranges_log_uniform": TRUE_RANGES,
                 "identifiable": IDENTIFIABLE,
+                "horizon_s": args.horizon_s,
+                "bootstrap": args.bootstrap,
                 "recovery": table,
+                "intervals": _coverage(true, [f for _, f, _, _ in agents], names),
                 "raw_weights_against_beta": raw_table,
             },
             indent=1,
@@ -488,6 +512,24 @@ def run_recover(args: argparse.Namespace) -> int:
         )
     print(f"wrote {args.out}/ (agents.csv, recovery.csv, recovery.json, recovery.png) and {logs_dir}/")
     return 0
+
+
+def _coverage(true: Any, fits: list, names: list[str]) -> list[dict[str, Any]]:
+    """Per quantity: how many agents' fits report a 95 % interval (none below 5 episodes, or without
+    --bootstrap) and the share of those holding the true value (an upper end of inf holds any)."""
+    out = []
+    for j, name in enumerate(names):
+        cis = [(*f.beta_ci, f.I_IG_ci, f.I_IC_ci)[j] for f in fits]
+        held = [ci[0] <= true[i, j] <= ci[1] for i, ci in enumerate(cis) if ci is not None]
+        out.append(
+            {
+                "quantity": name,
+                "agents": len(fits),
+                "with_interval": len(held),
+                "true_in_ci95": sum(held) / len(held) if held else None,
+            }
+        )
+    return out
 
 
 def _plot_recovery(

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -28,20 +28,32 @@ def _answer(trials, side_of: Callable, lapse: float, rng: np.random.Generator) -
     return out
 
 
-def _design(level: str, cues: Sequence[Cue]) -> PassiveDesign:
-    return PassiveDesign.for_condition(level, table=CueValidityTable(tuple(cues)))
+def _design(design: str | PassiveDesign, cues: Sequence[Cue]) -> PassiveDesign:
+    """A time-pressure level's paper design (its test deadline, the paper's trial counts), or the given
+    design (trial counts and deadlines, e.g. a protocol's) with these cues."""
+    table = CueValidityTable(tuple(cues))
+    if isinstance(design, PassiveDesign):
+        return replace(design, table=table)
+    return PassiveDesign.for_condition(design, table=table)
 
 
 def simulate_heuristic_agent(
-    heuristic: str, level: str, lambda_s: float, lapse: float, *, seed: int, cues: Sequence[Cue]
+    heuristic: str,
+    design: str | PassiveDesign,
+    lambda_s: float,
+    lapse: float,
+    *,
+    seed: int,
+    cues: Sequence[Cue],
 ) -> tuple[list, list[str]]:
-    """The trials of `generate_trials` (training and test) and the answers of `heuristic` with λ at
-    each trial's deadline, lapsing with probability ``lapse`` (then, and on a tie, a coin flip)."""
+    """The trials of `generate_trials` (training and test) of `design` (a time-pressure level's name: the
+    paper's design at its deadline) and the answers of `heuristic` with λ at each trial's deadline,
+    lapsing with probability ``lapse`` (then, and on a tie, a coin flip)."""
     if heuristic not in HEURISTICS:
         raise ValueError(f"unknown heuristic {heuristic!r}; choose from {list(HEURISTICS)!r}")
     if not 0 <= lapse <= 1:
         raise ValueError(f"lapse must be in [0, 1], got {lapse!r}")
-    trials = generate_trials(_design(level, cues), seed=seed)
+    trials = generate_trials(_design(design, cues), seed=seed)
     model = PairModel(tuple(c.name for c in cues), tuple(c.validity for c in cues))
     est = HEURISTICS[heuristic](lambda_s=lambda_s, class_prior="equal").fit_tables(
         model.feature_prob(), classes=("left", "right")
@@ -61,16 +73,17 @@ def simulate_heuristic_agent(
 
 
 def simulate_subset_agent(
-    subset: Sequence[bool], level: str, lapse: float, *, seed: int, cues: Sequence[Cue]
+    subset: Sequence[bool], design: str | PassiveDesign, lapse: float, *, seed: int, cues: Sequence[Cue]
 ) -> tuple[list, list[str]]:
-    """The trials of `generate_trials` answered by naive Bayes on the cue ``subset`` (mask) with a lapse."""
+    """The trials of `generate_trials` of `design` (as for `simulate_heuristic_agent`) answered by naive
+    Bayes on the cue ``subset`` (mask) with a lapse."""
     model = PairModel(tuple(c.name for c in cues), tuple(c.validity for c in cues))
     mask = np.asarray(subset, dtype=bool)
     if mask.shape != (model.n_cues,):
         raise ValueError(f"subset must be a mask of {model.n_cues} cues, got {list(subset)!r}")
     if not 0 <= lapse <= 1:
         raise ValueError(f"lapse must be in [0, 1], got {lapse!r}")
-    trials = generate_trials(_design(level, cues), seed=seed)
+    trials = generate_trials(_design(design, cues), seed=seed)
     weights = mask * model.llr
     rng = np.random.default_rng([seed, 2])
 

@@ -49,7 +49,7 @@ import json
 
 from app.commands.fit.passive.document import RT_ASSUMPTION, document
 from app.commands.fit.progress import FitProgress
-from app.commands.options import cue_validities
+from app.commands.options import cue_validities, positive_int, positive_ints
 
 HEURISTIC_NAMES = (
     "ProbGain",
@@ -120,6 +120,23 @@ def add_recover_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="comma-separated cue validities of the simulated task, one per cue (default: "
         "strategies.stimuli's 0.8,0.7,0.6,0.55); identifiability depends on them",
+    )
+    parser.add_argument(
+        "--test-trials",
+        type=positive_int,
+        default=120,
+        help="test trials per block of each agent (default 120, the paper's; with --test-blocks 2: 240)",
+    )
+    parser.add_argument(
+        "--test-blocks", type=positive_int, default=2, help="test blocks of each agent (default 2)"
+    )
+    parser.add_argument(
+        "--deadlines-ms",
+        type=positive_ints,
+        default=None,
+        metavar="MS,MS...",
+        help="the test deadline of each group, agents spread over them in turn (default 2000,750,500: the "
+        "paper's none, moderate, intense)",
     )
 
 

@@ -16,7 +16,18 @@ from app.commands.fit.passive.figures import recovery_figures, rt_figure
 from app.commands.fit.passive.tables import write_csv
 from app.commands.fit.progress import FitProgress
 
-LEVELS = ("none", "moderate", "intense")
+
+def deadline_groups(deadlines_ms) -> list[tuple[str, int]]:
+    """(group name, test deadline in ms) of each group: the paper's level names for its deadlines (the
+    default), "<ms>ms" for another deadline."""
+    from strategies.stimuli import TEST_DEADLINES_MS
+
+    if deadlines_ms is None:
+        return list(TEST_DEADLINES_MS.items())
+    names = {ms: name for name, ms in TEST_DEADLINES_MS.items()}
+    if len(set(deadlines_ms)) != len(deadlines_ms):
+        raise ValueError(f"--deadlines-ms: a deadline given twice in {deadlines_ms!r}")
+    return [(names.get(ms, f"{ms}ms"), int(ms)) for ms in deadlines_ms]
 
 
 def trial_records(trials, answers, rts_ms=None):
@@ -34,6 +45,24 @@ def trial_records(trials, answers, rts_ms=None):
             t.record(f"{t.phase}-{t.block}-{t.trial}", None if late else a, None if late else rt, late)
         )
     return out
+
+
+def _ci95(rows) -> dict:
+    """The 95 % profile intervals of λ over (truth, fit, heuristic fit) rows: the share holding the true λ,
+    the share bounded above (an open end is ∞: it holds any large λ) and their median width; None where
+    no fit has an interval (untimed trials)."""
+    import numpy as np
+
+    cis = [(t["lambda_s"], h.lambda_ci95_s) for t, _, h in rows if h.lambda_ci95_s is not None]
+    if not cis:
+        return {"true_lambda_in_ci95": None, "lambda_ci95_bounded": None, "lambda_ci95_width_median_s": None}
+    inside = [lo - 1e-9 <= true <= (math.inf if hi is None else hi + 1e-9) for true, (lo, hi) in cis]
+    widths = [hi - lo for _, (lo, hi) in cis if hi is not None]
+    return {
+        "true_lambda_in_ci95": sum(inside) / len(cis),
+        "lambda_ci95_bounded": len(widths) / len(cis),
+        "lambda_ci95_width_median_s": float(np.median(widths)) if widths else None,
+    }
 
 
 def _heuristic_n_used(model, name: str, lambda_s: float, trials) -> list[int]:
@@ -64,7 +93,7 @@ def run_recover(args: argparse.Namespace) -> int:
         simulate_heuristic_agent,
         simulate_subset_agent,
     )
-    from strategies.stimuli import DEFAULT_CUES, TEST_DEADLINES_MS
+    from strategies.stimuli import DEFAULT_CUES, CueValidityTable, PassiveDesign
 
     if args.agents < 1:
         raise ValueError(f"--agents must be at least 1, got {args.agents}")
@@ -81,6 +110,16 @@ def run_recover(args: argparse.Namespace) -> int:
             raise ValueError(f"--validities: at most {len(DEFAULT_CUES)} cues, got {len(args.validities)}")
         cues = tuple(replace(c, validity=v) for c, v in zip(DEFAULT_CUES, args.validities, strict=False))
     model = PairModel(tuple(c.name for c in cues), tuple(c.validity for c in cues))
+    groups = deadline_groups(args.deadlines_ms)
+    designs = {
+        name: PassiveDesign(
+            n_test_blocks=args.test_blocks,
+            n_test=args.test_trials,
+            test_deadline_ms=ms,
+            table=CueValidityTable(tuple(cues)),
+        )
+        for name, ms in groups
+    }
     masks = model.subsets()
     rt_params = None
     if not args.no_rt:
@@ -95,15 +134,17 @@ def run_recover(args: argparse.Namespace) -> int:
     names = list(HEURISTICS)
     for i in tqdm(range(2 * args.agents), desc="simulate", unit="agent", file=sys.stderr, leave=False):
         kind, j = ("h", i) if i < args.agents else ("s", i - args.agents)
-        level = LEVELS[(j // (3 if kind == "h" else 1)) % 3]
+        level = groups[(j // (3 if kind == "h" else 1)) % len(groups)][0]
         lapse = float(rng.uniform(0, args.lapse_max))
         trial_seed = int(rng.integers(2**31))
         pid = f"agent-{kind}{j:03d}"
         if kind == "h":
             name = names[j % 3]
             gamma = float(rng.uniform(args.gamma_min, 1.0))
-            lam = -TEST_DEADLINES_MS[level] / 1000.0 * math.log(gamma)
-            trials, answers = simulate_heuristic_agent(name, level, lam, lapse, seed=trial_seed, cues=cues)
+            lam = -designs[level].test_deadline_ms / 1000.0 * math.log(gamma)
+            trials, answers = simulate_heuristic_agent(
+                name, designs[level], lam, lapse, seed=trial_seed, cues=cues
+            )
             n_used = _heuristic_n_used(model, name, lam, trials)
             truth[pid] = {
                 "kind": "heuristic",
@@ -114,7 +155,7 @@ def run_recover(args: argparse.Namespace) -> int:
             }
         else:
             mask = masks[j % len(masks)]
-            trials, answers = simulate_subset_agent(mask, level, lapse, seed=trial_seed, cues=cues)
+            trials, answers = simulate_subset_agent(mask, designs[level], lapse, seed=trial_seed, cues=cues)
             n_used = [int(mask.sum())] * len(trials)  # naive Bayes on S reads the |S| cues of S
             subset = "+".join(n for n, b in zip(model.names, mask, strict=True) if b) or "(none)"
             truth[pid] = {"kind": "subset", "subset": subset, "n_features": int(mask.sum()), "level": level}
@@ -152,12 +193,16 @@ def run_recover(args: argparse.Namespace) -> int:
         f"--lapse-max {args.lapse_max}"
         + ("" if noise == "additive" else f" --rt-noise {noise}")
         + ("" if form == "auto" else f" --rt-form {form}")
-        + ("" if args.validities is None else f" --validities {','.join(map(str, args.validities))}"),
+        + ("" if args.validities is None else f" --validities {','.join(map(str, args.validities))}")
+        + f" --test-trials {args.test_trials} --test-blocks {args.test_blocks}"
+        + f" --deadlines-ms {','.join(str(ms) for _, ms in groups)}",
         validities=[c.validity for c in cues],
         agents=args.agents,
         seed=args.seed,
         gamma_min=args.gamma_min,
         lapse_max=args.lapse_max,
+        test_trials_per_agent=args.test_trials * args.test_blocks,
+        groups=[{"group": name, "test_deadline_ms": ms} for name, ms in groups],
         simulated_rt=None
         if rt_params is None
         else {
@@ -234,6 +279,7 @@ def _recovery_summary(truth, fits, model, names, recovery, confusion, choice_rul
                 r.name: {"n": r.n, "pearson_r": r.pearson_r, "bias": r.bias, "rmse": r.rmse} for r in rec
             },
             "true_gamma_in_identified_interval": float(np.mean(in_plateau)),
+            **_ci95(rows),
             "identified_gamma_interval_width_median": float(
                 np.median([h.gamma_interval[1] - h.gamma_interval[0] for _, _, h in rows])
             ),
@@ -354,6 +400,7 @@ def _rt_summary(truth, rt, names, recovery, confusion, simulated) -> dict:
             },
             "by_heuristic": by,
             "true_gamma_in_identified_interval": float(np.mean(inside)) if inside else None,
+            **_ci95(rows),
             "confusion": {"rows": names, "cols": [*names, "tie"], "counts": mat.tolist()},
             "diagonal_fraction": float(np.trace(mat[:, : len(names)]) / max(1, len(rows))),
             "tie_fraction": float(mat[:, -1].sum() / max(1, len(rows))),
