@@ -72,6 +72,7 @@ from strategies.exploration import (
 
 N_SYMBOLS = len(MOTION_CLASSES) * 3  # motion class × test kind (none, observe, classify)
 from strategies.fit.fog_defaults import DEFAULT_K_GRID, DEFAULT_LAPSE  # noqa: E402 (kept beside the rest)
+from strategies.fit.workers import ChunkWorkers  # noqa: E402
 
 DEFAULT_K_CANDIDATES = 8
 LAPSE_BOUNDS = (1e-4, 0.5)  # ε's range when it is fitted
@@ -488,6 +489,7 @@ def fit_adaptive(
     k_candidates: int = DEFAULT_K_CANDIDATES,
     lapse: float | None = None,
     progress: Callable[[int], None] | None = None,
+    jobs: int = 1,
 ) -> AdaptiveFit:
     """Maximum likelihood of (b2 : b3, K, γ, β, ε) over all `episodes` jointly (one parameter set); ε is
     held at `lapse` when that is given.
@@ -497,40 +499,66 @@ def fit_adaptive(
     tens); then around the best so far (`_around`: ±3, half, twice, a third, three times) until the best
     stays. Nelder–Mead on (b2 : b3, γ, β, ε) from two starts at the best K (and the runner-up if it is
     within 50 nats). The reported profile is the log-likelihood of every K tried at the fitted
-    (b2 : b3, γ, β, ε). `progress(1)` is called per K."""
+    (b2 : b3, γ, β, ε). `progress(1)` is called per K. With `jobs` > 1 the episodes are held by that many
+    worker processes (`strategies.fit.workers`), which score their segments under each K (every step by
+    every heuristic) and sum their log-likelihoods at each point tried; the result is the same, sums in
+    the same order."""
+    if lapse is not None and not 0 < lapse < 1:
+        raise ValueError(f"lapse must be in (0, 1), got {lapse!r}")
     base = base or AdaptiveSwitchParams()
     greedy = _prepare(episodes, base)
-    free = lapse is None
-    if not free and not 0 < lapse < 1:
-        raise ValueError(f"lapse must be in (0, 1), got {lapse!r}")
+    held = [_Held(ep, g) for ep, g in zip(episodes, greedy, strict=True)]
+    with ChunkWorkers(held, jobs) as workers:
+        return _fit_adaptive(episodes, base, greedy, k_grid, k_candidates, lapse, progress, workers)
 
-    def total(x: np.ndarray, segs: list[_Segments], K: int) -> float:
+
+@dataclass
+class _Held:
+    """An episode as `_fit_adaptive`'s workers hold it: replayed, its greedy steps scored, and its segments
+    under each K still kept (mutable: the K search adds and drops them where the episode lives)."""
+
+    episode: ReplayedEpisode
+    greedy: _Greedy
+    segs: dict[int, _Segments] = dataclasses.field(default_factory=dict)
+
+
+def _hold_segments(item: _Held, params: AdaptiveSwitchParams, keep: frozenset[int]) -> None:
+    item.segs = {k: s for k, s in item.segs.items() if k in keep}
+    item.segs[params.K] = _segments(item.episode, params, item.greedy)
+
+
+def _segment_loglik(item: _Held, params: AdaptiveSwitchParams, lapse: float) -> float:
+    segs = item.segs[params.K]
+    return _forward(segs, segs.loglik(lapse), params)[0]
+
+
+def _fit_adaptive(episodes, base, greedy, k_grid, k_candidates, lapse, progress, workers) -> AdaptiveFit:
+    free = lapse is None
+
+    def total(x: np.ndarray, K: int) -> float:
         b_ratio, gamma, beta, eps = _unpack(x, lapse)
         p = _with(base, b_ratio, K, gamma, beta)
-        ll = sum(_forward(s, s.loglik(eps), p)[0] for s in segs)
-        return ll + sum(g.loglik(eps) for g in greedy)
+        return sum(workers.map(_segment_loglik, p, eps)) + sum(g.loglik(eps) for g in greedy)
 
     x0 = np.array([0.0, 0.0, 0.0, _lapse_z(DEFAULT_LAPSE)])
     tried: dict[int, tuple[float, np.ndarray]] = {}
-    kept: dict[int, list[_Segments]] = {}
+    kept: set[int] = set()  # the K whose segments the workers hold
 
     def screen(K: int) -> None:
-        segs = [
-            _segments(ep, dataclasses.replace(base, K=K), g) for ep, g in zip(episodes, greedy, strict=True)
-        ]
+        workers.map(_hold_segments, dataclasses.replace(base, K=K), frozenset(kept))
         x = x0.copy()
         if free:  # ε maximised at the screening point: a K's fit must not hinge on a fixed ε
             res = minimize_scalar(
-                lambda z: -total(np.array([0.0, 0.0, 0.0, z]), segs, K),
+                lambda z: -total(np.array([0.0, 0.0, 0.0, z]), K),
                 bounds=(-12.0, 12.0),
                 method="bounded",
                 options={"xatol": 0.05},
             )
             x[3] = float(res.x)
-        tried[K] = (total(x, segs, K), x)
-        kept[K] = segs
+        tried[K] = (total(x, K), x)
+        kept.add(K)
         for k in sorted(kept, key=lambda k: tried[k][0])[:-3]:  # the heuristics' scores: the best 3 K
-            del kept[k]
+            kept.discard(k)
         if progress is not None:
             progress(1)
 
@@ -552,11 +580,10 @@ def fit_adaptive(
     for K in [k for k in ranked if k in kept][:2]:
         if tried[K][0] < tried[ranked[0]][0] - 50.0:
             continue
-        segs = kept[K]
         for start in (tried[K][1], np.array([1.0, -1.0, 0.5, tried[K][1][3]])):
             dims = slice(None) if free else slice(0, 3)
             res = minimize(
-                lambda v, K=K, segs=segs, start=start: -total(np.concatenate([v, start[len(v) :]]), segs, K),
+                lambda v, K=K, start=start: -total(np.concatenate([v, start[len(v) :]]), K),
                 start[dims],
                 method="Nelder-Mead",
                 options={"xatol": 1e-2, "fatol": 1e-2, "maxiter": 200 if free else 150},
@@ -568,17 +595,14 @@ def fit_adaptive(
     ll, K, x = best
     b_ratio, gamma, beta, eps = _unpack(x, lapse)
     params = _with(base, b_ratio, K, gamma, beta)
-    segs = kept[K]
-    profile = tuple(
-        (k, ll if k == K else (total(x, kept[k], k) if k in kept else tried[k][0])) for k in sorted(tried)
-    )
+    profile = tuple((k, ll if k == K else (total(x, k) if k in kept else tried[k][0])) for k in sorted(tried))
     per_episode = tuple(
-        _forward(s, s.loglik(eps), params)[0] + g.loglik(eps) for s, g in zip(segs, greedy, strict=True)
+        seg + g.loglik(eps) for seg, g in zip(workers.map(_segment_loglik, params, eps), greedy, strict=True)
     )
     n_steps = sum(len(ep.classes) for ep in episodes)
     baseline = _baseline_loglik(episodes)
     flags = _adaptive_flags(
-        lambda v: total(v, segs, K),
+        lambda v: total(v, K),
         x,
         free,
         K,

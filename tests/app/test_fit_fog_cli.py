@@ -80,6 +80,23 @@ def test_fit_fog_writes_params_report_and_figures_that_bench_runs(adaptive_log, 
     assert run["strategy"] == "adaptive-switch"
 
 
+def test_fit_fog_on_worker_processes_writes_the_same_fit(adaptive_log, tmp_path, capsys):
+    outputs = {}
+    for jobs in ("1", "2"):
+        out = tmp_path / f"jobs{jobs}.json"
+        assert (
+            main(["fit", "fog", str(adaptive_log), "--out", str(out), "--k-grid", "20,80", "--jobs", jobs])
+            == 0
+        )
+        report = json.loads(out.with_name(out.stem + ".report.json").read_text())
+        report.pop("fit_s")  # its wall time
+        outputs[jobs] = (out.read_text(), report)
+    assert outputs["1"] == outputs["2"]
+    with pytest.raises(SystemExit):
+        main(["fit", "fog", str(adaptive_log), "--out", str(tmp_path / "x.json"), "--jobs", "0"])
+    assert "argument --jobs: must be >= 1" in capsys.readouterr().err
+
+
 def _error(capsys, argv) -> str:
     assert main([str(a) for a in argv]) == 2
     err = capsys.readouterr().err.strip()

@@ -1,7 +1,7 @@
 """`treasurehunt fit fog` and `treasurehunt fit recover fog`: AdaptiveSwitch vs ForwardExplore under fog.
 
     treasurehunt fit fog LOGS... --out params.json [--figures DIR] [--k-grid 15,30,...] [--lapse E]
-        [--scenario FILE ...]
+        [--scenario FILE ...] [--jobs J]
     treasurehunt fit recover fog --agents N --seed S --out DIR [--forward-agents M] [--episodes 3]
         [--scenarios webots-a-7,...] [--condition fog] [--jobs J]
 
@@ -74,6 +74,13 @@ def add_fit_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="a scenario file for logs of a scenario that is not shipped (repeatable)",
     )
+    parser.add_argument(
+        "--jobs",
+        type=positive_int,
+        default=None,
+        help="worker processes: fit fog scores the episodes' heuristic segments under each K on them "
+        "(default 1); fit recover fog fits its agents on them (default: 2 or fewer)",
+    )
 
 
 def add_recover_arguments(parser: argparse.ArgumentParser) -> None:
@@ -98,9 +105,6 @@ def add_recover_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         help="each episode's horizon in seconds, as a protocol's hunt sets it (default: the condition's)",
-    )
-    parser.add_argument(
-        "--jobs", type=positive_int, default=None, help="worker processes (default: 2 or fewer)"
     )
 
 
@@ -133,7 +137,9 @@ def _not_fog(log) -> str | None:
 
 def replay_logs(found, scenario_files: list[str], progress=None) -> list:
     """Every used episode of `found` (`app.commands.fit.logs.FitEpisodes`) replayed
-    (`strategies.fit.fog.ReplayedEpisode`), with clear errors."""
+    (`strategies.fit.fog.ReplayedEpisode`), with clear errors. In this process: replayed on worker
+    processes, the observations' pickling back cost more than the replay (10 episodes: 3.7 s here, 5.9 s
+    on two workers)."""
     from strategies.fit.fog import replay_episode
 
     given = _scenarios(scenario_files)
@@ -153,6 +159,7 @@ def run_fit(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     progress = FitProgress.of(args)
+    jobs = args.jobs or 1
     found = load_fit_episodes(
         list(args.logs), getattr(args, "labels", None), reject=_not_fog, progress=progress
     )
@@ -161,7 +168,7 @@ def run_fit(args: argparse.Namespace) -> int:
         episodes = replay_logs(found, args.scenario, count)
     started = time.perf_counter()
     with progress.counter("fitting AdaptiveSwitch", "K") as count:
-        adaptive = fit_adaptive(episodes, k_grid=args.k_grid, lapse=args.lapse, progress=count)
+        adaptive = fit_adaptive(episodes, k_grid=args.k_grid, lapse=args.lapse, progress=count, jobs=jobs)
     forward = fit_forward(episodes, lapse=args.lapse)
     for flag in (*adaptive.flags, *forward.flags):
         print(f"treasurehunt: warning: {flag.message}", file=sys.stderr)

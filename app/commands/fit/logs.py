@@ -31,7 +31,7 @@ CONSOLE_PARTICIPANTS = 12  # more participants than this: their rows are in the 
 class FitEpisode:
     """An episode a fit reads: its log, where it came from (a file, or a study's participant) and label."""
 
-    log: Any  # sim.log.EpisodeLog
+    log: Any  # sim.log.EpisodeLog; None for a skipped episode (its reason is kept, not its steps)
     source: str
     label: Any = None  # app.exports.study_logs.Label, or None for a plain log file
 
@@ -148,6 +148,14 @@ def load_fit_episodes(
     (`skip_reason`, then `reject`: the analysis' own). `labels` maps a file to its study label. None used:
     a ValueError saying what was skipped, or that the files hold no episode."""
     labels = labels or {}
+    total = sum(Path(p).stat().st_size for p in paths)
+    if total > MAX_EPISODE_LOG_BYTES:
+        raise ValueError(
+            f"the episode logs given are {total / 1e6:.0f} MB in all; the money, lag and fog fits read at "
+            f"most {MAX_EPISODE_LOG_BYTES / 1e6:.0f} MB at once (they hold the parsed episodes, ~7 MB a MB "
+            "of log: a paper-protocol study of 100 participants, 302 MB of hunts, took 2.2 GB; so that is "
+            "~330 such participants): fit the participants in parts (study:ID --participants ...)"
+        )
     used, skipped = [], []
     for path in (progress or FitProgress(None)).over(paths, "reading logs", "file", whose(paths, labels)):
         logs = load_episode_logs([path])
@@ -157,12 +165,11 @@ def load_fit_episodes(
                 source = f"study {label.study}: {label.describe()}"
             else:
                 source = f"{path}" if len(logs) == 1 else f"{path} (episode {i + 1})"
-            one = FitEpisode(log, source, label)
             reason = skip_reason(log) or (reject(log) if reject is not None else None)
             if reason is None:
-                used.append(one)
-            else:
-                skipped.append((one, reason))
+                used.append(FitEpisode(log, source, label))
+            else:  # counted and named, its steps not kept
+                skipped.append((FitEpisode(None, source, label), reason))
     out = FitEpisodes(tuple(used), tuple(skipped))
     if not used:
         if not skipped:
@@ -192,6 +199,10 @@ def whose(paths: Sequence[Path], labels: Mapping | None) -> list[str | None]:
     labels = labels or {}
     return [labels[p].participant if p in labels else None for p in paths]
 
+
+# What the episode fits read at once (they hold every parsed episode: ~7 bytes a byte of log, measured on
+# the paper protocol's hunts by benchmarks/bench_fit_study.py); the limit keeps that near 7 GB
+MAX_EPISODE_LOG_BYTES = 1_000_000_000
 
 # What `fit passive` reads at once: its trials are held in memory while it fits, ~4 bytes per byte of log
 # (a 100 MB log: 517 MB resident, docs/results.md); the limit keeps that near 2 GB

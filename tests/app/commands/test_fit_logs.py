@@ -58,3 +58,28 @@ def test_skipped_episodes_are_counted_and_nothing_left_is_an_error_naming_why(ro
     one.write_text("".join(json.dumps(r) + "\n" for r in _as(rows, steps=False)))
     with pytest.raises(ValueError, match=r"one.jsonl: the episode was skipped \(no steps"):
         load_fit_episodes([one])
+
+
+def test_skipped_episodes_keep_their_reason_not_their_steps(rows, tmp_path):
+    path = tmp_path / "two.jsonl"
+    path.write_text(
+        "".join(json.dumps(r) + "\n" for e in (_as(rows), _as(rows, agent="keyboard")) for r in e)
+    )
+    found = load_fit_episodes([path])
+    assert found.used[0].log is not None and found.used[0].log.steps
+    ((skipped, reason),) = found.skipped
+    assert skipped.log is None and reason.startswith("stopped before its end")
+
+
+def test_more_episode_logs_than_the_fits_hold_at_once_is_an_error_naming_the_limit(
+    rows, tmp_path, monkeypatch
+):
+    from app.commands.fit import logs as logs_module
+
+    path = tmp_path / "one.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in _as(rows)))
+    monkeypatch.setattr(logs_module, "MAX_EPISODE_LOG_BYTES", path.stat().st_size - 1)
+    with pytest.raises(ValueError, match=r"read at most .* MB at once .* fit the participants in parts"):
+        load_fit_episodes([path])
+    monkeypatch.setattr(logs_module, "MAX_EPISODE_LOG_BYTES", path.stat().st_size)
+    assert len(load_fit_episodes([path]).used) == 1

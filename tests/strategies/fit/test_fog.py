@@ -142,6 +142,14 @@ def test_the_true_K_is_proposed_and_wins_off_the_grid(adaptive_episodes):
     assert sum(fit.episode_loglik) == pytest.approx(fit.loglik)
 
 
+def test_worker_processes_give_the_same_fit(adaptive_episodes):
+    serial = fog.fit_adaptive(adaptive_episodes, k_grid=(25, 100))
+    parallel = fog.fit_adaptive(adaptive_episodes, k_grid=(25, 100), jobs=2)
+    assert parallel.params == serial.params and parallel.lapse == serial.lapse
+    assert parallel.k_profile == serial.k_profile and parallel.episode_loglik == serial.episode_loglik
+    assert parallel.flags == serial.flags
+
+
 def test_each_model_explains_its_own_episodes_better(adaptive_episodes, forward_episodes):
     for episodes, winner in ((adaptive_episodes, "adaptive"), (forward_episodes, "forward")):
         a = fog.fit_adaptive(episodes, k_grid=(25, 100))

@@ -1,0 +1,93 @@
+"""Worker processes that each hold a contiguous chunk of a list, for fits that map over the same items
+many times (`fit_adaptive` scores every episode's heuristic segments once per K tried).
+
+`ChunkWorkers(items, jobs)` forks `jobs` processes; each inherits its chunk at the fork (nothing is pickled
+on the way in: an episode's replayed observations are megabytes), and `map(fn, *args)` returns
+`[fn(item, *args) for item in items]` in order, each worker computing its chunk — only `fn` (a module-level
+function, pickled by reference), `args` and the results cross the pipes. With `jobs == 1`, or where `fork`
+is not available, it maps in this process. A worker's exception is raised here with its traceback's text;
+a worker that dies is a RuntimeError. Use it as a context manager: the workers end at its exit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import traceback
+from collections.abc import Callable, Sequence
+from typing import Any
+
+
+def _serve(conn, chunk: Sequence[Any]) -> None:
+    while True:
+        request = conn.recv()
+        if request is None:
+            return
+        fn, args = request
+        try:
+            conn.send((True, [fn(item, *args) for item in chunk]))
+        except BaseException as exc:  # sent back, to be raised in the parent
+            conn.send((False, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+
+
+class ChunkWorkers:
+    def __init__(self, items: Sequence[Any], jobs: int) -> None:
+        if jobs < 1:
+            raise ValueError(f"jobs must be >= 1, got {jobs}")
+        self._items = list(items)
+        self._workers: list[tuple[Any, Any]] = []
+        jobs = min(jobs, len(self._items))
+        if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+            return
+        ctx = multiprocessing.get_context("fork")
+        size, extra = divmod(len(self._items), jobs)
+        start = 0
+        for w in range(jobs):
+            stop = start + size + (1 if w < extra else 0)
+            parent, child = ctx.Pipe()
+            process = ctx.Process(target=_serve, args=(child, self._items[start:stop]), daemon=True)
+            process.start()
+            child.close()
+            self._workers.append((parent, process))
+            start = stop
+
+    @property
+    def jobs(self) -> int:
+        return max(1, len(self._workers))
+
+    def map(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
+        if not self._workers:
+            return [fn(item, *args) for item in self._items]
+        for conn, _ in self._workers:
+            conn.send((fn, args))
+        out: list[Any] = []
+        failure = None
+        for conn, process in self._workers:  # every reply is read, so that the pipes stay in step
+            try:
+                ok, value = conn.recv()
+            except EOFError:
+                process.join(timeout=5)  # reaped, so that its exit code is known
+                ok, value = False, f"worker process {process.pid} ended (exit code {process.exitcode})"
+            if ok:
+                out.extend(value)
+            elif failure is None:
+                failure = value
+        if failure is not None:
+            raise RuntimeError(f"a fit worker failed: {failure}")
+        return out
+
+    def close(self) -> None:
+        for conn, process in self._workers:
+            with contextlib.suppress(BrokenPipeError, OSError):  # a worker that died already
+                conn.send(None)
+            conn.close()
+            process.join(timeout=5)
+            if process.is_alive():
+                process.kill()
+        self._workers = []
+
+    def __enter__(self) -> ChunkWorkers:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
