@@ -5,6 +5,7 @@ parses for each of its cells too."""
 from __future__ import annotations
 
 import argparse
+import math
 from importlib import import_module
 from pathlib import Path
 
@@ -31,3 +32,15 @@ def add_recover_parser(p: argparse.ArgumentParser, analysis: str) -> None:
     module = analysis_module(analysis)
     module.add_recover_arguments(p)
     p.set_defaults(handler=module.run_recover)
+
+
+def nan_as_null(value):
+    """A document with NaN (an undefined correlation: too few agents, or one value throughout) as None, for
+    JSON (the recoveries' and the design's documents)."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: nan_as_null(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [nan_as_null(v) for v in value]
+    return value

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from app.commands.fit.analyses import add_recover_parser, analysis_module
+from app.commands.fit.analyses import add_recover_parser, analysis_module, nan_as_null
 from app.commands.options import comma_separated, nonnegative_int, positive_int, positive_ints
 
 ANALYSES = ("passive", "money", "fog")
@@ -270,7 +270,9 @@ def run_design(args: argparse.Namespace) -> int:
         "cells": runs,
         "rows": rows,
     }
-    (args.out / "design.json").write_text(json.dumps(_finite(document), indent=1) + "\n", encoding="utf-8")
+    (args.out / "design.json").write_text(
+        json.dumps(nan_as_null(document), indent=1) + "\n", encoding="utf-8"
+    )
     _write_csv(args.out / "design.csv", rows)
     table = markdown(rows, design, args.agents)
     (args.out / "design.md").write_text(table + "\n", encoding="utf-8")
@@ -377,22 +379,11 @@ ROWS = {"passive": _passive_rows, "money": _money_rows, "fog": _fog_rows}
 
 
 # --- output ---------------------------------------------------------------------------------------------
-def _finite(value):
-    """NaN (an undefined correlation: too few agents, or one value throughout) as JSON null."""
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite(v) for v in value]
-    return value
-
-
 def _write_csv(path: Path, rows: list[dict]) -> None:
     with open(path, "w", newline="", encoding="utf-8") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
-        writer.writerows(_finite(rows))
+        writer.writerows(nan_as_null(rows))
 
 
 def _cell(row: dict) -> str:

@@ -11,6 +11,7 @@ import math
 import sys
 from pathlib import Path
 
+from app.commands.fit.analyses import nan_as_null
 from app.commands.fit.passive.document import RT_ASSUMPTION
 from app.commands.fit.passive.figures import recovery_figures, rt_figure
 from app.commands.fit.passive.tables import write_csv
@@ -213,7 +214,7 @@ def run_recover(args: argparse.Namespace) -> int:
         },
     )
     written = _write_recovery(out, truth, fits, summary, names)
-    text = json.dumps(_no_nan(summary), indent=1, allow_nan=False)
+    text = json.dumps(nan_as_null(summary), indent=1, allow_nan=False)
     (out / "recovery.json").write_text(text + "\n", encoding="utf-8")
     written.append(out / "recovery.json")
     print(format_recovery(summary))
@@ -421,17 +422,6 @@ def _rt_summary(truth, rt, names, recovery, confusion, simulated) -> dict:
             else None,
         },
     }
-
-
-def _no_nan(value):
-    """NaN (an undefined correlation) as JSON null."""
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _no_nan(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_no_nan(v) for v in value]
-    return value
 
 
 def format_recovery(summary: dict) -> str:
