@@ -14,6 +14,7 @@ import sys
 import textwrap
 import time
 
+import pytest
 import websockets.sync.client as wsc
 
 from app.web.bodies import JSON_BODY_BYTES
@@ -82,6 +83,7 @@ def _max_gap_s(times: list[float]) -> float:
     return max((b - a for a, b in itertools.pairwise(times)), default=float("inf"))
 
 
+@pytest.mark.alone  # a 200 ms bound: a CPU-heavy test on the other core gapped it 214 ms and 887 ms in CI
 def test_frames_keep_flowing_while_the_largest_bodies_are_posted(
     local_server, admin_headers, settings, tmp_path
 ):
