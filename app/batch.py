@@ -47,6 +47,7 @@ the journal's writer and reader must stay side by side for a resumed batch to re
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -54,7 +55,7 @@ import math
 import os
 import time
 import traceback
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -417,11 +418,13 @@ def _execute_pool(
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _execute_dask(
-    chunks: Sequence[Sequence[Job]], settings: RunSettings, address: str, jobs: int, collect: ChunkDone
-) -> None:
+@contextlib.contextmanager
+def dask_client(address: str, jobs: int) -> Iterator[Any]:
+    """A dask.distributed Client of the scheduler at `address`, or of a LocalCluster of `jobs`
+    single-threaded worker processes for "local"; closed (and the cluster with it) at the exit. A
+    ValueError saying what is missing when dask.distributed is not installed or nothing answers there."""
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, LocalCluster
     except ImportError:
         raise ValueError(
             "--dask needs dask.distributed: pip install 'treasurehunt[dask]' (or 'dask[distributed]')"
@@ -444,6 +447,19 @@ def _execute_dask(
         except (OSError, TimeoutError) as exc:
             raise ValueError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
     try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _execute_dask(
+    chunks: Sequence[Sequence[Job]], settings: RunSettings, address: str, jobs: int, collect: ChunkDone
+) -> None:
+    with dask_client(address, jobs) as client:
+        from dask.distributed import as_completed  # installed: dask_client says so otherwise
+
         # pure=False: every chunk is new work (hashing the chunk's arguments for a key would cost time).
         futures = client.map(run_chunk, list(chunks), settings=settings, pure=False)
         chunk_of = {f.key: c for f, c in zip(futures, chunks, strict=True)}
@@ -452,10 +468,6 @@ def _execute_dask(
                 collect(_failed_chunk(chunk_of[future.key], future.exception()))
             else:
                 collect(future.result())
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 # ------------------------------------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """All four fits of a whole study: N participants of the paper protocol, fitted as an experimenter fits them.
 
     python benchmarks/bench_fit_study.py [--participants 100] [--jobs 1,2] [--data-dir DIR] [--json FILE]
+        [--dask ADDRESS|local]
 
 The study (built once into an SQLite store as the app keeps it, or reused from --data-dir): N participants
 (a third in each deadline group) of the paper protocol — 240 training and 240 test passive trials each,
@@ -12,7 +13,8 @@ What is timed is the command a user runs, in a fresh process each: `treasurehunt
 study:bench --data-dir DIR --out F` (`fit fog` with `--jobs J`: the only fit with worker processes; its
 progress bar off), wall and CPU of the process and its workers, for each value of --jobs, one after another
 on the same store. The target (issue 24): all four within 10 min with
---jobs 2 on this 2-core machine. The load average before and after is printed: run it alone.
+--jobs 2 on this 2-core machine. With --dask, `fit fog` runs once more on that cluster (its --dask option:
+the episodes held by the cluster's workers). The load average before and after is printed: run it alone.
 """
 
 from __future__ import annotations
@@ -112,11 +114,11 @@ def build(data_dir: Path, n: int, seed: int = 0) -> dict:
     return counts
 
 
-def _run_fit(analysis: str, data_dir: Path, out: Path, jobs: int) -> dict:
+def _run_fit(analysis: str, data_dir: Path, out: Path, jobs: int, dask: str | None = None) -> dict:
     cmd = [sys.executable, "-m", "app.cli", "fit", analysis, "study:bench", "--data-dir", str(data_dir)]
-    cmd += ["--out", str(out / f"{analysis}-jobs{jobs}.json")]
+    cmd += ["--out", str(out / f"{analysis}-jobs{jobs}{'-dask' if dask else ''}.json")]
     if analysis in PARALLEL:
-        cmd += ["--jobs", str(jobs)]
+        cmd += ["--jobs", str(jobs)] + (["--dask", dask] if dask else [])
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True, env=os.environ | {"TQDM_DISABLE": "1"})
@@ -125,7 +127,14 @@ def _run_fit(analysis: str, data_dir: Path, out: Path, jobs: int) -> dict:
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({done.returncode}):\n{done.stderr[-3000:]}")
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return {"analysis": analysis, "jobs": jobs, "wall_s": wall, "cpu_s": cpu, "command": " ".join(cmd[2:])}
+    return {
+        "analysis": analysis,
+        "jobs": jobs,
+        "dask": dask,
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "command": " ".join(cmd[2:]),
+    }
 
 
 def main() -> None:
@@ -135,6 +144,12 @@ def main() -> None:
     ap.add_argument("--fits", default=",".join(FITS))
     ap.add_argument(
         "--data-dir", type=Path, default=Path("out/bench-fit-study"), help="the store (kept, reused)"
+    )
+    ap.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="fit fog on this Dask scheduler (or 'local': a LocalCluster of --jobs workers), after the runs "
+        "on worker processes",
     )
     ap.add_argument("--json", metavar="FILE")
     args = ap.parse_args()
@@ -167,6 +182,15 @@ def main() -> None:
         verdict = "met" if total <= TARGET_S else "NOT met"
         print(f"all {len(fits)} fits, --jobs {j}: {total:.0f} s (target <= {TARGET_S:.0f} s: {verdict})")
         result[f"total_jobs{j}_s"] = total
+    if args.dask:
+        for analysis in [f for f in fits if f in PARALLEL]:
+            run = _run_fit(analysis, args.data_dir, out, jobs[-1], args.dask)
+            result["runs"].append(run)
+            print(
+                f"fit {analysis:<8} --jobs {jobs[-1]} --dask {args.dask}: wall {run['wall_s']:7.1f} s  "
+                f"cpu {run['cpu_s']:7.1f} s (the Dask workers' CPU where they are this process' children)",
+                flush=True,
+            )
     result["load_after"] = os.getloadavg()
     print(f"load average before {tuple(round(x, 2) for x in result['load_before'])}, after "
           f"{tuple(round(x, 2) for x in result['load_after'])}")  # fmt: skip

@@ -44,6 +44,7 @@ latent heuristic g and Π gives the likelihood of a logged episode.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -97,20 +98,23 @@ class AdaptiveSwitchParams(TargetPolicyFields):
 
 
 def next_probabilities(
-    p: AdaptiveSwitchParams, Pi: np.ndarray, g: int, timed_out: bool, near_wall: bool
-) -> np.ndarray:
+    p: AdaptiveSwitchParams, Pi: Sequence[float], g: int, timed_out: bool, near_wall: bool
+) -> tuple[float, float, float]:
     """Lines 15–23: Π after heuristic `g` (0: none yet) ran out (`timed_out`) or a choice is due anyway,
-    normalised (reading 6 when it is all zeros). `Pi` is not changed."""
-    Pi = Pi.copy()
+    normalised (reading 6 when it is all zeros). In plain floats: the fit's forward algorithm calls it for
+    every hypothesis of every segment, where three-element arrays cost more than the arithmetic."""
+    Pi = [float(v) for v in Pi]
     if timed_out:
         Pi[g - 1] *= p.gamma  # line 16
     if not timed_out or p.recheck_wall_on_timeout:
         if not near_wall:  # line 18
             Pi[0] = 0.0  # line 19
         else:
-            Pi[0] = p.beta * float(Pi.sum())  # line 21
-    total = float(Pi.sum())
-    return Pi / total if total > 0 else np.array([0.0, 0.5, 0.5])  # line 23, reading 6
+            Pi[0] = p.beta * (Pi[0] + Pi[1] + Pi[2])  # line 21
+    total = Pi[0] + Pi[1] + Pi[2]
+    if total > 0:
+        return (Pi[0] / total, Pi[1] / total, Pi[2] / total)
+    return (0.0, 0.5, 0.5)  # line 23, reading 6
 
 
 class AdaptiveSwitch:
@@ -123,11 +127,12 @@ class AdaptiveSwitch:
     def params(self) -> dict[str, Any]:
         return params_to_dict(self.p)
 
-    def reset(self, *, task: TaskInfo, seed: int) -> None:
+    def reset(self, *, task: TaskInfo, seed: int, depth: Depth | None = None) -> None:
+        """`depth`: the readings it and its heuristics share (a replay's `ReplayDepth`; default: its own)."""
         p = self.p
         self.rng = np.random.default_rng(seed)
         self.targets = p.greedy_targets(task)
-        self._depth = Depth(task)
+        self._depth = depth or Depth(task)
         self.heuristics = (
             WallFollow(
                 task,
@@ -137,10 +142,12 @@ class AdaptiveSwitch:
                     front_clear_m=p.front_clear_m,
                     speed_frac=p.speed_frac,
                 ),
+                depth=self._depth,
             ),
             AreaCoverage(
                 task,
                 AreaCoverageParams(lane_m=p.lane_m, front_clear_m=p.front_clear_m, speed_frac=p.speed_frac),
+                depth=self._depth,
             ),
             RandomWalk(
                 task,
@@ -148,6 +155,7 @@ class AdaptiveSwitch:
                     mean_leg_s=p.mean_leg_s, front_clear_m=p.front_clear_m, speed_frac=p.speed_frac
                 ),
                 rng=self.rng,
+                depth=self._depth,
             ),
         )
         self.Pi = np.array(p.b, dtype=float)  # line 1
@@ -173,7 +181,7 @@ class AdaptiveSwitch:
             return greedy
         if self.choice_due(self.g, self.k):  # lines 14–23: choose a heuristic
             timed_out = self.k >= p.K  # line 15
-            self.Pi = next_probabilities(p, self.Pi, self.g, timed_out, self.close_to_wall(obs))
+            self.Pi = np.array(next_probabilities(p, self.Pi, self.g, timed_out, self.close_to_wall(obs)))
             self.g = 1 + int(self.rng.choice(3, p=self.Pi))  # line 24
             self.k = 0  # reading 2: a new heuristic starts its own count
             self.heuristics[self.g - 1].restart(obs)

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -156,6 +157,44 @@ class Depth:
         return float((ranges[hit] * sines[hit]).min())
 
 
+class ReplayDepth(Depth):
+    """A `Depth` over the observations of a replay, each read once: every reading of every observation in
+    one array operation, looked up by the observation's identity (it keeps the observations, so no other
+    object can take an identity over); any other observation is read as `Depth` reads it. A fit scores
+    every step by four heuristics under each K tried, and the sector minima were 40 % of that time."""
+
+    def __init__(self, task: TaskInfo, observations: Sequence[Observation]) -> None:
+        super().__init__(task)
+        self._observations = tuple(observations)
+        self._index = {id(o): i for i, o in enumerate(self._observations)}
+        n_rays = len(task.depth_angles_rad)
+        rays = np.array([o.depth_m for o in self._observations], dtype=float).reshape(-1, n_rays)
+        self._front_m = rays[:, self._front].min(axis=1).tolist() if len(rays) else []
+        self._nearest_m = rays.min(axis=1).tolist() if len(rays) else []
+        self._side = {"right": self._sides(rays, self._right, self._sin_right)}
+        self._side["left"] = self._sides(rays, self._left, self._sin_left)
+
+    def _sides(self, rays: np.ndarray, idx: np.ndarray, sines: np.ndarray) -> list[float | None]:
+        if len(idx) == 0 or not len(rays):
+            return [None] * len(rays)
+        ranges = rays[:, idx]
+        hit = ranges < self.max_range_m - 1e-9
+        perpendicular = np.where(hit, ranges * sines, np.inf).min(axis=1)
+        return [float(v) if h else None for v, h in zip(perpendicular.tolist(), hit.any(axis=1), strict=True)]
+
+    def front_m(self, obs: Observation) -> float:
+        i = self._index.get(id(obs))
+        return super().front_m(obs) if i is None else self._front_m[i]
+
+    def nearest_m(self, obs: Observation) -> float:
+        i = self._index.get(id(obs))
+        return super().nearest_m(obs) if i is None else self._nearest_m[i]
+
+    def side_m(self, obs: Observation, side: str) -> float | None:
+        i = self._index.get(id(obs))
+        return super().side_m(obs, side) if i is None else self._side[side][i]
+
+
 class Explorer(Protocol):
     mode: str
 
@@ -207,11 +246,13 @@ class WallFollow(_Deterministic):
 
     mode = "wall-follow"
 
-    def __init__(self, task: TaskInfo, params: WallFollowParams | None = None) -> None:
+    def __init__(
+        self, task: TaskInfo, params: WallFollowParams | None = None, *, depth: Depth | None = None
+    ) -> None:
         self.p = params or WallFollowParams()
         if self.p.side not in ("left", "right"):
             raise ValueError(f"WallFollowParams.side must be 'left' or 'right', got {self.p.side!r}")
-        self._depth = Depth(task)
+        self._depth = depth or Depth(task)
         self._v = self.p.speed_frac * task.agent.max_speed_mps
         self._w_max = task.agent.max_turn_rate_radps
         self._toward = -1.0 if self.p.side == "right" else 1.0  # sign of ω that turns toward the wall
@@ -295,9 +336,11 @@ class AreaCoverage(_Deterministic):
 
     mode = "area-coverage"
 
-    def __init__(self, task: TaskInfo, params: AreaCoverageParams | None = None) -> None:
+    def __init__(
+        self, task: TaskInfo, params: AreaCoverageParams | None = None, *, depth: Depth | None = None
+    ) -> None:
         self.p = params or AreaCoverageParams()
-        self._depth = Depth(task)
+        self._depth = depth or Depth(task)
         self._v = self.p.speed_frac * task.agent.max_speed_mps
         self._w_max = task.agent.max_turn_rate_radps
         self._phase = "sweep"
@@ -390,9 +433,10 @@ class RandomWalk:
         params: RandomWalkParams | None = None,
         *,
         rng: np.random.Generator | None = None,
+        depth: Depth | None = None,
     ) -> None:
         self.p = params or RandomWalkParams()
-        self._depth = Depth(task)
+        self._depth = depth or Depth(task)
         self._dt = task.dt_s
         self._v = self.p.speed_frac * task.agent.max_speed_mps
         self._w_max = task.agent.max_turn_rate_radps
@@ -504,10 +548,15 @@ class ForwardMotion:
     mode = "forward"
 
     def __init__(
-        self, task: TaskInfo, params: ForwardParams | None = None, *, rng: np.random.Generator | None = None
+        self,
+        task: TaskInfo,
+        params: ForwardParams | None = None,
+        *,
+        rng: np.random.Generator | None = None,
+        depth: Depth | None = None,
     ) -> None:
         self.p = params or ForwardParams()
-        self._depth = Depth(task)
+        self._depth = depth or Depth(task)
         self._v = self.p.speed_frac * task.agent.max_speed_mps
         self._w_max = task.agent.max_turn_rate_radps
         self.rng = rng or np.random.default_rng(0)

@@ -51,9 +51,11 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
@@ -66,13 +68,14 @@ from strategies.adaptive import AdaptiveSwitch, AdaptiveSwitchParams, next_proba
 from strategies.exploration import (
     MOTION_CLASSES,
     ForwardExploreParams,
+    ReplayDepth,
     forward_explore_strategy,
     motion_class,
 )
 
 N_SYMBOLS = len(MOTION_CLASSES) * 3  # motion class × test kind (none, observe, classify)
 from strategies.fit.fog_defaults import DEFAULT_K_GRID, DEFAULT_LAPSE  # noqa: E402 (kept beside the rest)
-from strategies.fit.workers import ChunkWorkers  # noqa: E402
+from strategies.fit.workers import ChunkWorkers, DaskChunks  # noqa: E402
 
 DEFAULT_K_CANDIDATES = 8
 LAPSE_BOUNDS = (1e-4, 0.5)  # ε's range when it is fitted
@@ -93,6 +96,20 @@ class ReplayedEpisode:
     classes: np.ndarray  # observed motion class per step
     tests: tuple[tuple | None, ...]  # observed test decision per step (`test_key`)
     modes: tuple[str | None, ...]  # the logged mode labels (robot logs; not used by the fit)
+    # what it was replayed from: pickled, it is sent as these and replayed again where it arrives (a Dask
+    # worker): ~220 bytes a step, where a step's depth rays alone are 800
+    log: EpisodeLog | None = dataclasses.field(default=None, repr=False, compare=False)
+    scenario: Scenario | None = dataclasses.field(default=None, repr=False, compare=False)
+
+    def __reduce__(self):
+        if self.log is None or self.scenario is None:
+            raise TypeError(f"{self.source}: a replayed episode without its log cannot be sent elsewhere")
+        return replay_episode, (self.log, self.scenario, self.source)
+
+    @functools.cached_property
+    def depth(self) -> ReplayDepth:
+        """The depth readings of its observations, shared by every heuristic that scores them."""
+        return ReplayDepth(self.task, self.observations)
 
 
 def test_key(test: Observe | Classify | dict | None) -> tuple | None:
@@ -134,6 +151,7 @@ def replay_episode(log: EpisodeLog, scenario: Scenario, source: str = "<log>") -
         )
     if not log.steps:
         raise ValueError(f"{source}: the episode has no steps: nothing to fit")
+    given = scenario
     try:  # from the logged start (a study hunt's is drawn), under the logged horizon and budget
         scenario = logged_scenario(scenario, header)
     except ValueError as exc:
@@ -162,7 +180,7 @@ def replay_episode(log: EpisodeLog, scenario: Scenario, source: str = "<log>") -
             break
         obs = result.observation
     return ReplayedEpisode(
-        source, episode.task, tuple(observations), np.array(classes), tuple(tests), tuple(modes)
+        source, episode.task, tuple(observations), np.array(classes), tuple(tests), tuple(modes), log, given
     )
 
 
@@ -233,7 +251,7 @@ def _segments(ep: ReplayedEpisode, params: AdaptiveSwitchParams, greedy: _Greedy
     """The heuristic segments of the episode under K = params.K, each scored under all three heuristics
     (π2 twice: its U-turn side carries over from its last run, which the latent path decides)."""
     agent = AdaptiveSwitch(params)
-    agent.reset(task=ep.task, seed=0)
+    agent.reset(task=ep.task, seed=0, depth=ep.depth)
     wall, area, walk = agent.heuristics
     scorers = (wall, area, copy.copy(area), walk)
     timed, near, carries, starts, bounds, rows = [], [], [], [], [], []
@@ -275,53 +293,60 @@ def _logsumexp(values: Sequence[float]) -> float:
     return top + math.log(sum(math.exp(v - top) for v in values))
 
 
+def _logaddexp(a: float, b: float) -> float:
+    return a + math.log1p(math.exp(b - a)) if a >= b else b + math.log1p(math.exp(a - b))
+
+
 def _forward(
-    segs: _Segments, loglik: np.ndarray, params: AdaptiveSwitchParams
+    segs: _Segments, loglik: np.ndarray, params: AdaptiveSwitchParams, posteriors: bool = False
 ) -> tuple[float, list[np.ndarray]]:
     """log P(segments | b, γ, β), given each segment's log-likelihood per heuristic (`_Segments.loglik`),
-    and the posterior over g of each segment given it and the past.
+    and (`posteriors`) the posterior over g of each segment given it and the past.
 
     A hypothesis is (g, carry, Π) — the heuristic that ran the last segment, π2's U-turn side and Π after
     the choice that started it; hypotheses that reach the same state are merged, those `_PRUNE_NATS`
     below the total and beyond the `_BEAM` most probable are dropped (a bound on the work when segments
-    do not tell the heuristics apart)."""
-    hyps: list[tuple[float, int, float, np.ndarray]] = [(0.0, 0, 1.0, np.array(params.b, dtype=float))]
+    do not tell the heuristics apart). Plain floats and tuples throughout: it runs once per segment per
+    point the optimiser tries, and a 100-participant study has 10⁴–10⁵ segments."""
+    hyps: list[tuple[float, int, float, tuple[float, ...]]] = [(0.0, 0, 1.0, tuple(map(float, params.b)))]
     total = 0.0
     filtered = []
-    for i, seg_ll in enumerate(loglik):
-        timed_out, near_wall, carry_out = segs.timed_out[i], segs.near_wall[i], segs.carry_out[i]
+    log = math.log
+    for seg_ll, timed_out, near_wall, carry_out in zip(
+        loglik.tolist(), segs.timed_out, segs.near_wall, segs.carry_out, strict=True
+    ):
         new: dict[tuple, list] = {}
-        done: dict[tuple, np.ndarray] = {}  # next Π per (g, Π): not a function of g unless timed out
+        done: dict[tuple, tuple] = {}  # per (g, Π): the next Π, its key, its logs (g matters if timed out)
         for logw, g, carry, Pi in hyps:
-            memo = (g if timed_out else 0, *Pi.tolist())
-            nxt = done.get(memo)
-            if nxt is None:
-                nxt = done[memo] = next_probabilities(params, Pi, g, timed_out, near_wall)
-            key_pi = tuple(round(v, 12) for v in nxt.tolist())
+            memo = (g if timed_out else 0, Pi)
+            got = done.get(memo)
+            if got is None:
+                nxt = next_probabilities(params, Pi, g, timed_out, near_wall)
+                key_pi = tuple(round(v, 12) for v in nxt)
+                got = done[memo] = (nxt, key_pi, tuple(log(v) if v > 0 else None for v in nxt))
+            nxt, key_pi, log_nxt = got
             side = 1 if carry > 0 else 2
-            for g2, column, carry2 in (
-                (1, 0, carry),
-                (2, side, carry_out[side - 1]),
-                (3, 3, carry),
-            ):
-                if nxt[g2 - 1] <= 0:
+            for g2, column, carry2 in ((1, 0, carry), (2, side, carry_out[side - 1]), (3, 3, carry)):
+                log_p = log_nxt[g2 - 1]
+                if log_p is None:
                     continue
-                w = logw + math.log(nxt[g2 - 1]) + float(seg_ll[column])
-                key = (g2, carry2, *key_pi)
+                w = logw + log_p + seg_ll[column]
+                key = (g2, carry2, key_pi)
                 entry = new.get(key)
                 if entry is None:
                     new[key] = [w, g2, carry2, nxt]
                 else:
-                    entry[0] = _logsumexp((entry[0], w))
+                    entry[0] = _logaddexp(entry[0], w)
         norm = _logsumexp([v[0] for v in new.values()])
         total += norm
         hyps = [(w - norm, g, cy, Pi) for w, g, cy, Pi in new.values() if w - norm > -_PRUNE_NATS]
         if len(hyps) > _BEAM:
             hyps = sorted(hyps, key=lambda h: h[0], reverse=True)[:_BEAM]
-        post = np.zeros(3)
-        for w, g, _, _ in hyps:
-            post[g - 1] += math.exp(w)
-        filtered.append(post / post.sum())
+        if posteriors:
+            post = [0.0, 0.0, 0.0]
+            for w, g, _, _ in hyps:
+                post[g - 1] += math.exp(w)
+            filtered.append(np.array(post) / (post[0] + post[1] + post[2]))
     return total, filtered
 
 
@@ -406,12 +431,13 @@ def _k_votes(
     step or up to three after; not every restart shows (the same heuristic drawn again going on alike),
     so a failure is the m-th timeout for an unknown m and votes for K = (i − 1 − j)/m − 1, j = 0..3,
     for every m that divides. The true K collects a vote from every failure; its divisors do too (their
-    boundaries include K's), and the likelihood tells them apart."""
+    boundaries include K's), and the likelihood tells them apart. K that every failure votes for (K <= 3)
+    are not returned: the grid and the search around the best K reach them if the likelihood points there."""
     votes: dict[int, int] = {}
     failures: list[int] = []
     for ep, gr in zip(episodes, greedy, strict=True):
         agent = AdaptiveSwitch(base)
-        agent.reset(task=ep.task, seed=0)
+        agent.reset(task=ep.task, seed=0, depth=ep.depth)
         scorers = agent.heuristics
         alive: list[bool] | None = None
         i = 0
@@ -456,10 +482,19 @@ def _k_votes(
     def surprise(kv: tuple[int, int]) -> float:
         # a failure at a random step votes for K with probability about 4/(K + 1) (one j of four in every
         # K + 1 steps): small K collect votes from everything, so rank by votes above that chance
-        chance = min(0.99, 4 / (kv[0] + 1))
+        chance = _vote_chance(kv[0])
         return (kv[1] - n * chance) / math.sqrt(n * chance * (1 - chance))
 
-    return sorted(votes.items(), key=lambda kv: (-surprise(kv), -kv[0]))
+    # K <= 3 gets a vote from every failure (one of four consecutive spans divides by K + 1): its votes
+    # say nothing, and a capped chance made it the most "surprising" as failures grew (a 100-participant
+    # study proposed K = 1, 2, 3, each segment two to four steps long: half the fit's time, never the best)
+    informative = [kv for kv in votes.items() if _vote_chance(kv[0]) < 1.0]
+    return sorted(informative, key=lambda kv: (-surprise(kv), -kv[0]))
+
+
+def _vote_chance(K: int) -> float:
+    """The probability that a failure at a random step votes for K (`_k_votes`)."""
+    return min(1.0, 4 / (K + 1))
 
 
 def _longest_run(greedy: _Greedy) -> int:
@@ -490,6 +525,7 @@ def fit_adaptive(
     lapse: float | None = None,
     progress: Callable[[int], None] | None = None,
     jobs: int = 1,
+    client: Any = None,
 ) -> AdaptiveFit:
     """Maximum likelihood of (b2 : b3, K, γ, β, ε) over all `episodes` jointly (one parameter set); ε is
     held at `lapse` when that is given.
@@ -501,14 +537,15 @@ def fit_adaptive(
     within 50 nats). The reported profile is the log-likelihood of every K tried at the fitted
     (b2 : b3, γ, β, ε). `progress(1)` is called per K. With `jobs` > 1 the episodes are held by that many
     worker processes (`strategies.fit.workers`), which score their segments under each K (every step by
-    every heuristic) and sum their log-likelihoods at each point tried; the result is the same, sums in
-    the same order."""
+    every heuristic) and sum their log-likelihoods at each point tried; given a Dask `client`, by the
+    workers of its cluster (`DaskChunks`; `jobs` is then not used). The result is the same, sums in the
+    same order."""
     if lapse is not None and not 0 < lapse < 1:
         raise ValueError(f"lapse must be in (0, 1), got {lapse!r}")
     base = base or AdaptiveSwitchParams()
     greedy = _prepare(episodes, base)
     held = [_Held(ep, g) for ep, g in zip(episodes, greedy, strict=True)]
-    with ChunkWorkers(held, jobs) as workers:
+    with ChunkWorkers(held, jobs) if client is None else DaskChunks(held, client) as workers:
         return _fit_adaptive(episodes, base, greedy, k_grid, k_candidates, lapse, progress, workers)
 
 
@@ -727,7 +764,7 @@ def latent_heuristics(
     inference against a robot log's mode labels."""
     greedy = _prepare([ep], params)[0]
     segs = _segments(ep, params, greedy)
-    _, filtered = _forward(segs, segs.loglik(lapse), params)
+    _, filtered = _forward(segs, segs.loglik(lapse), params, posteriors=True)
     # the filter at a segment has seen that segment's own steps: its argmax is the heuristic that ran it
     return [(s, int(np.argmax(f)) + 1) for s, f in zip(segs.start_k, filtered, strict=True)]
 

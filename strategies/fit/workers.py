@@ -7,6 +7,11 @@ on the way in: an episode's replayed observations are megabytes), and `map(fn, *
 function, pickled by reference), `args` and the results cross the pipes. With `jobs == 1`, or where `fork`
 is not available, it maps in this process. A worker's exception is raised here with its traceback's text;
 a worker that dies is a RuntimeError. Use it as a context manager: the workers end at its exit.
+
+`DaskChunks(items, client)` is the same on a Dask cluster: each worker of the client's cluster holds a chunk
+as an actor (the items pickled to it once — a fit's replayed episode travels as its log and scenario and is
+replayed there, `strategies.fit.fog.ReplayedEpisode.__reduce__`), and `map` runs on every chunk where it
+lives. The client is the caller's (opened and closed by the command that was given the scheduler).
 """
 
 from __future__ import annotations
@@ -40,16 +45,12 @@ class ChunkWorkers:
         if jobs <= 1 or "fork" not in multiprocessing.get_all_start_methods():
             return
         ctx = multiprocessing.get_context("fork")
-        size, extra = divmod(len(self._items), jobs)
-        start = 0
-        for w in range(jobs):
-            stop = start + size + (1 if w < extra else 0)
+        for chunk in _chunks(self._items, jobs):
             parent, child = ctx.Pipe()
-            process = ctx.Process(target=_serve, args=(child, self._items[start:stop]), daemon=True)
+            process = ctx.Process(target=_serve, args=(child, chunk), daemon=True)
             process.start()
             child.close()
             self._workers.append((parent, process))
-            start = stop
 
     @property
     def jobs(self) -> int:
@@ -87,6 +88,67 @@ class ChunkWorkers:
         self._workers = []
 
     def __enter__(self) -> ChunkWorkers:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _chunks(items: Sequence[Any], n: int) -> list[list[Any]]:
+    size, extra = divmod(len(items), n)
+    out, start = [], 0
+    for w in range(n):
+        stop = start + size + (1 if w < extra else 0)
+        out.append(list(items[start:stop]))
+        start = stop
+    return out
+
+
+class _HeldChunk:
+    """A chunk on a Dask worker (an actor: its state stays there between calls)."""
+
+    def __init__(self, items: list[Any]) -> None:
+        self.items = items
+
+    def map(self, fn: Callable[..., Any], args: tuple) -> list[Any]:
+        return [fn(item, *args) for item in self.items]
+
+
+class DaskChunks:
+    def __init__(self, items: Sequence[Any], client: Any) -> None:
+        items = list(items)
+        workers = sorted(client.scheduler_info()["workers"])
+        if not workers:
+            raise ValueError("the Dask cluster has no workers")
+        n = max(1, min(len(workers), len(items)))
+        self._actors = []
+        for chunk, worker in zip(_chunks(items, n), workers, strict=False):
+            future = client.submit(_HeldChunk, chunk, actor=True, workers=[worker], pure=False)
+            self._actors.append((future, future.result()))
+
+    @property
+    def jobs(self) -> int:
+        return len(self._actors)
+
+    def map(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
+        calls = [actor.map(fn, args) for _, actor in self._actors]
+        out: list[Any] = []
+        failure = None
+        for call in calls:  # every call is waited for, so that none is still running at the next
+            try:
+                out.extend(call.result())
+            except Exception as exc:  # the worker's exception, or its loss
+                failure = failure or f"{type(exc).__name__}: {exc}"
+        if failure is not None:
+            raise RuntimeError(f"a fit worker on Dask failed: {failure}")
+        return out
+
+    def close(self) -> None:
+        for future, _ in self._actors:
+            future.release()
+        self._actors = []
+
+    def __enter__(self) -> DaskChunks:
         return self
 
     def __exit__(self, *exc: object) -> None:

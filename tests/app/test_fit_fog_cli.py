@@ -80,18 +80,19 @@ def test_fit_fog_writes_params_report_and_figures_that_bench_runs(adaptive_log, 
     assert run["strategy"] == "adaptive-switch"
 
 
-def test_fit_fog_on_worker_processes_writes_the_same_fit(adaptive_log, tmp_path, capsys):
+def test_fit_fog_on_worker_processes_or_dask_writes_the_same_fit(adaptive_log, tmp_path, capsys):
     outputs = {}
-    for jobs in ("1", "2"):
-        out = tmp_path / f"jobs{jobs}.json"
-        assert (
-            main(["fit", "fog", str(adaptive_log), "--out", str(out), "--k-grid", "20,80", "--jobs", jobs])
-            == 0
-        )
+    for name, extra in (("1", ["--jobs", "1"]), ("2", ["--jobs", "2"]), ("dask", ["--dask", "local"])):
+        out = tmp_path / f"jobs{name}.json"
+        assert main(["fit", "fog", str(adaptive_log), "--out", str(out), "--k-grid", "20,80", *extra]) == 0
         report = json.loads(out.with_name(out.stem + ".report.json").read_text())
         report.pop("fit_s")  # its wall time
-        outputs[jobs] = (out.read_text(), report)
-    assert outputs["1"] == outputs["2"]
+        outputs[name] = (out.read_text(), report)
+    assert outputs["1"] == outputs["2"] == outputs["dask"]
+    capsys.readouterr()
+    nowhere = "tcp://127.0.0.1:9"
+    err = _error(capsys, ["fit", "fog", adaptive_log, "--out", tmp_path / "x.json", "--dask", nowhere])
+    assert f"cannot reach the Dask scheduler at {nowhere!r}" in err and not (tmp_path / "x.json").exists()
     with pytest.raises(SystemExit):
         main(["fit", "fog", str(adaptive_log), "--out", str(tmp_path / "x.json"), "--jobs", "0"])
     assert "argument --jobs: must be >= 1" in capsys.readouterr().err

@@ -13,6 +13,7 @@ from strategies.exploration import (
     Depth,
     ForwardMotion,
     RandomWalk,
+    ReplayDepth,
     WallFollow,
     WallFollowParams,
 )
@@ -49,6 +50,26 @@ def test_depth_views_split_the_fan():
     assert side is not None and side == pytest.approx(0.5, abs=0.01)  # the north wall 0.5 m to the left
     far = Episode(make_scenario(**ROOM, start=(1.0, 3.0, 180.0)), "fog", 0)
     assert Depth(far.task).side_m(far.reset(), "right") is None  # fog: nothing within 1 m on the right
+
+
+def test_replay_depth_reads_every_observation_as_depth_does():
+    # a fog walk: sides seen and not seen (None), contact with walls, all of it read once up front
+    ep = Episode(make_scenario(**ROOM, start=(1.0, 3.0, 180.0)), "fog", 0)
+    explorer = WallFollow(ep.task)
+    observations = [ep.reset()]
+    explorer.restart(observations[0])
+    for _ in range(400):
+        observations.append(ep.step(Action(*explorer.motion(observations[-1]))).observation)
+    plain, replay = Depth(ep.task), ReplayDepth(ep.task, observations)
+    for side in ("left", "right"):
+        got = [replay.side_m(o, side) for o in observations]
+        assert got == [plain.side_m(o, side) for o in observations]
+        assert None in got and any(v is not None for v in got)
+    assert [replay.front_m(o) for o in observations] == [plain.front_m(o) for o in observations]
+    assert [replay.nearest_m(o) for o in observations] == [plain.nearest_m(o) for o in observations]
+    other = Episode(make_scenario(**ROOM, start=(4.0, 3.0, 0.0)), "none", 0).reset()  # not among them: read
+    assert replay.front_m(other) == plain.front_m(other) == pytest.approx(4.0, abs=0.01)
+    assert ReplayDepth(ep.task, []).front_m(other) == plain.front_m(other)
 
 
 def test_wall_follow_keeps_its_distance_along_a_wall():

@@ -1,7 +1,7 @@
 """`treasurehunt fit fog` and `treasurehunt fit recover fog`: AdaptiveSwitch vs ForwardExplore under fog.
 
     treasurehunt fit fog LOGS... --out params.json [--figures DIR] [--k-grid 15,30,...] [--lapse E]
-        [--scenario FILE ...] [--jobs J]
+        [--scenario FILE ...] [--jobs J] [--dask ADDRESS|local]
     treasurehunt fit recover fog --agents N --seed S --out DIR [--forward-agents M] [--episodes 3]
         [--scenarios webots-a-7,...] [--condition fog] [--jobs J]
 
@@ -52,6 +52,17 @@ _NAMES = {1: "wall-follow", 2: "area-coverage", 3: "random-walk"}
 
 
 def add_fit_arguments(parser: argparse.ArgumentParser) -> None:
+    _add_model_arguments(parser)
+    parser.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="score the segments on the workers of the Dask scheduler at ADDRESS (each holds a share of the "
+        "episodes, replayed there from their logs), or 'local' for a LocalCluster of --jobs workers; "
+        "the fit is the same",
+    )
+
+
+def _add_model_arguments(parser: argparse.ArgumentParser) -> None:
     from strategies.fit.fog_defaults import DEFAULT_K_GRID, DEFAULT_LAPSE
 
     parser.add_argument(
@@ -84,7 +95,7 @@ def add_fit_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_recover_arguments(parser: argparse.ArgumentParser) -> None:
-    add_fit_arguments(parser)
+    _add_model_arguments(parser)
     parser.add_argument(
         "--forward-agents",
         type=int,
@@ -152,6 +163,15 @@ def replay_logs(found, scenario_files: list[str], progress=None) -> list:
 
 
 def run_fit(args: argparse.Namespace) -> int:
+    from app.batch import dask_client
+
+    if getattr(args, "dask", None) is None:
+        return _run_fit(args, None)
+    with dask_client(args.dask, args.jobs or 1) as client:  # before reading: an unreachable one says so now
+        return _run_fit(args, client)
+
+
+def _run_fit(args: argparse.Namespace, client) -> int:
     from app.commands.fit.logs import CONSOLE_PARTICIPANTS, load_fit_episodes
     from app.commands.fit.progress import FitProgress
     from strategies.fit.fog import bic, fit_adaptive, fit_forward
@@ -168,7 +188,9 @@ def run_fit(args: argparse.Namespace) -> int:
         episodes = replay_logs(found, args.scenario, count)
     started = time.perf_counter()
     with progress.counter("fitting AdaptiveSwitch", "K") as count:
-        adaptive = fit_adaptive(episodes, k_grid=args.k_grid, lapse=args.lapse, progress=count, jobs=jobs)
+        adaptive = fit_adaptive(
+            episodes, k_grid=args.k_grid, lapse=args.lapse, progress=count, jobs=jobs, client=client
+        )
     forward = fit_forward(episodes, lapse=args.lapse)
     for flag in (*adaptive.flags, *forward.flags):
         print(f"treasurehunt: warning: {flag.message}", file=sys.stderr)

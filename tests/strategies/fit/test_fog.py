@@ -5,6 +5,7 @@ K and the model recovered on short episodes, and the refusals."""
 from __future__ import annotations
 
 import dataclasses
+import pickle
 
 import numpy as np
 import pytest
@@ -150,6 +151,27 @@ def test_worker_processes_give_the_same_fit(adaptive_episodes):
     assert parallel.flags == serial.flags
 
 
+def test_a_dask_cluster_gives_the_same_fit(adaptive_episodes, dask_client):
+    serial = fog.fit_adaptive(adaptive_episodes, k_grid=(25, 100))
+    on_dask = fog.fit_adaptive(adaptive_episodes, k_grid=(25, 100), client=dask_client)
+    assert on_dask.params == serial.params and on_dask.lapse == serial.lapse
+    assert on_dask.k_profile == serial.k_profile and on_dask.episode_loglik == serial.episode_loglik
+
+
+def test_a_replayed_episode_travels_as_its_log_and_is_replayed_where_it_arrives(adaptive_episodes):
+    ep = adaptive_episodes[0]
+    sent = pickle.dumps(ep)
+    back = pickle.loads(sent)
+    assert back.source == ep.source and back.tests == ep.tests and np.array_equal(back.classes, ep.classes)
+    assert [o.pose for o in back.observations] == [o.pose for o in ep.observations]
+    pairs = zip(back.observations, ep.observations, strict=True)
+    assert all(np.array_equal(a.depth_m, b.depth_m) for a, b in pairs)
+    rays_bytes = sum(o.depth_m.nbytes for o in ep.observations)
+    assert len(sent) < rays_bytes / 2  # the log's rows (~220 bytes a step), not the observations
+    with pytest.raises(TypeError, match="without its log cannot be sent"):
+        pickle.dumps(dataclasses.replace(ep, log=None))
+
+
 def test_each_model_explains_its_own_episodes_better(adaptive_episodes, forward_episodes):
     for episodes, winner in ((adaptive_episodes, "adaptive"), (forward_episodes, "forward")):
         a = fog.fit_adaptive(episodes, k_grid=(25, 100))
@@ -179,6 +201,9 @@ def test_votes_count_every_restart_that_shows_and_rank_K_above_its_divisors(adap
     counts = dict(votes)
     assert counts[(TRUE.K + 1) // 2 - 1] >= counts[TRUE.K]  # 23 votes with 47, and for more: chance
     assert 2 * (TRUE.K + 1) - 1 in counts  # a later timeout's failure votes for 2(K+1)-1 as well
+    # every failure votes for K = 1, 2, 3 (one of four consecutive spans divides by K + 1): no information,
+    # and no proposal (a 100-participant study once proposed all three: half its fit time)
+    assert min(counts) > 3
 
 
 def test_flags_name_bounds_flat_directions_and_the_k_search_edge():
