@@ -221,7 +221,9 @@ def _add_session(
     stored = episode_lines(store, session.id)
     if not stored:
         return
-    indices = [e.index for e in store.session_detail(session.id).episodes][: len(stored)]
+    # the stored episodes' indices (session_detail would parse every step for metrics: a third of a fit's
+    # reading time on a 100-participant study)
+    indices = sorted(store.episode_end_reasons(session.id))[: len(stored)]
     if len(indices) != len(stored):
         raise RuntimeError(f"session {session.id}: {len(stored)} episode logs, {len(indices)} episodes")
     for index, ep in zip(indices, stored, strict=True):

@@ -20,7 +20,7 @@ import contextlib
 import multiprocessing
 import traceback
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Self
 
 
 def _serve(conn, chunk: Sequence[Any]) -> None:
@@ -35,7 +35,18 @@ def _serve(conn, chunk: Sequence[Any]) -> None:
             conn.send((False, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
 
 
-class ChunkWorkers:
+class _ClosedAtExit:
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class ChunkWorkers(_ClosedAtExit):
     def __init__(self, items: Sequence[Any], jobs: int) -> None:
         if jobs < 1:
             raise ValueError(f"jobs must be >= 1, got {jobs}")
@@ -87,12 +98,6 @@ class ChunkWorkers:
                 process.kill()
         self._workers = []
 
-    def __enter__(self) -> ChunkWorkers:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
 
 def _chunks(items: Sequence[Any], n: int) -> list[list[Any]]:
     size, extra = divmod(len(items), n)
@@ -114,17 +119,18 @@ class _HeldChunk:
         return [fn(item, *args) for item in self.items]
 
 
-class DaskChunks:
+class DaskChunks(_ClosedAtExit):
     def __init__(self, items: Sequence[Any], client: Any) -> None:
         items = list(items)
         workers = sorted(client.scheduler_info()["workers"])
         if not workers:
             raise ValueError("the Dask cluster has no workers")
         n = max(1, min(len(workers), len(items)))
-        self._actors = []
-        for chunk, worker in zip(_chunks(items, n), workers, strict=False):
-            future = client.submit(_HeldChunk, chunk, actor=True, workers=[worker], pure=False)
-            self._actors.append((future, future.result()))
+        futures = [  # all submitted before any is waited for: the workers unpickle (replay) at once
+            client.submit(_HeldChunk, chunk, actor=True, workers=[worker], pure=False)
+            for chunk, worker in zip(_chunks(items, n), workers, strict=False)
+        ]
+        self._actors = [(future, future.result()) for future in futures]
 
     @property
     def jobs(self) -> int:
@@ -147,9 +153,3 @@ class DaskChunks:
         for future, _ in self._actors:
             future.release()
         self._actors = []
-
-    def __enter__(self) -> DaskChunks:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
