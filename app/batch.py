@@ -458,8 +458,10 @@ def _execute_dask(
     chunks: Sequence[Sequence[Job]], settings: RunSettings, address: str, jobs: int, collect: ChunkDone
 ) -> None:
     with dask_client(address, jobs) as client:
-        from dask.distributed import as_completed  # installed: dask_client says so otherwise
-
+        try:
+            from dask.distributed import as_completed
+        except ImportError:  # not reached: dask_client said so already
+            raise ValueError("--dask needs dask.distributed: pip install 'treasurehunt[dask]'") from None
         # pure=False: every chunk is new work (hashing the chunk's arguments for a key would cost time).
         futures = client.map(run_chunk, list(chunks), settings=settings, pure=False)
         chunk_of = {f.key: c for f, c in zip(futures, chunks, strict=True)}
