@@ -418,6 +418,9 @@ def _execute_pool(
         pool.shutdown(wait=True, cancel_futures=True)
 
 
+_DASK_MISSING = "--dask needs dask.distributed: pip install 'treasurehunt[dask]' (or 'dask[distributed]')"
+
+
 @contextlib.contextmanager
 def dask_client(address: str, jobs: int) -> Iterator[Any]:
     """A dask.distributed Client of the scheduler at `address`, or of a LocalCluster of `jobs`
@@ -426,9 +429,7 @@ def dask_client(address: str, jobs: int) -> Iterator[Any]:
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:
-        raise ValueError(
-            "--dask needs dask.distributed: pip install 'treasurehunt[dask]' (or 'dask[distributed]')"
-        ) from None
+        raise ValueError(_DASK_MISSING) from None
     import logging
 
     cluster = None
@@ -457,11 +458,11 @@ def dask_client(address: str, jobs: int) -> Iterator[Any]:
 def _execute_dask(
     chunks: Sequence[Sequence[Job]], settings: RunSettings, address: str, jobs: int, collect: ChunkDone
 ) -> None:
+    try:
+        from dask.distributed import as_completed
+    except ImportError:
+        raise ValueError(_DASK_MISSING) from None
     with dask_client(address, jobs) as client:
-        try:
-            from dask.distributed import as_completed
-        except ImportError:  # not reached: dask_client said so already
-            raise ValueError("--dask needs dask.distributed: pip install 'treasurehunt[dask]'") from None
         # pure=False: every chunk is new work (hashing the chunk's arguments for a key would cost time).
         futures = client.map(run_chunk, list(chunks), settings=settings, pure=False)
         chunk_of = {f.key: c for f, c in zip(futures, chunks, strict=True)}

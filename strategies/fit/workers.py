@@ -16,6 +16,7 @@ lives. The client is the caller's (opened and closed by the command that was giv
 
 from __future__ import annotations
 
+import abc
 import contextlib
 import multiprocessing
 import traceback
@@ -35,9 +36,9 @@ def _serve(conn, chunk: Sequence[Any]) -> None:
             conn.send((False, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
 
 
-class _ClosedAtExit:
-    def close(self) -> None:
-        raise NotImplementedError
+class _ClosedAtExit(abc.ABC):
+    @abc.abstractmethod
+    def close(self) -> None: ...
 
     def __enter__(self) -> Self:
         return self

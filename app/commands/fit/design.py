@@ -296,38 +296,30 @@ def _row(quantity: str, r, coverage=None, with_interval=None, agents=None, flagg
     }
 
 
+def _lambda_row(quantity: str, agents: dict) -> dict:
+    """λ's row from a passive recovery's block of heuristic agents (choices alone, or with RTs)."""
+    return _row(
+        quantity,
+        agents["parameters"]["lambda_s"]["pearson_r"],
+        agents.get("true_lambda_in_ci95"),
+        agents.get("lambda_ci95_bounded"),
+        agents["n"],
+        note="with_interval: share of 95 % intervals bounded above",
+    )
+
+
 def _passive_rows(s: dict) -> list[dict]:
     out = []
     h = s.get("heuristic_agents")
     if h:
-        lam = h["parameters"]["lambda_s"]
-        out.append(
-            _row(
-                "λ (choices)",
-                lam["pearson_r"],
-                h.get("true_lambda_in_ci95"),
-                h.get("lambda_ci95_bounded"),
-                h["n"],
-            )
-            | {"note": "with_interval: share of 95 % intervals bounded above"}
-        )
+        out.append(_lambda_row("λ (choices)", h))
         out.append(
             _row("heuristic (choices)", h["diagonal_fraction"], agents=h["n"])
             | {"ties": h["tie_fraction"], "note": "share recovered; ties: share whose best heuristics tie"}
         )
     rt = (s.get("response_times") or {}).get("heuristic_agents")
     if rt:
-        lam = rt["parameters"]["lambda_s"]
-        out.append(
-            _row(
-                "λ (choices + RT)",
-                lam["pearson_r"],
-                rt.get("true_lambda_in_ci95"),
-                rt.get("lambda_ci95_bounded"),
-                rt["n"],
-            )
-            | {"note": "with_interval: share of 95 % intervals bounded above"}
-        )
+        out.append(_lambda_row("λ (choices + RT)", rt))
         distinct = rt["n"] - rt["n_reading_one_feature_everywhere"]
         out.append(
             _row(

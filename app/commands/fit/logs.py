@@ -148,10 +148,9 @@ def load_fit_episodes(
     (`skip_reason`, then `reject`: the analysis' own). `labels` maps a file to its study label. None used:
     a ValueError saying what was skipped, or that the files hold no episode."""
     labels = labels or {}
-    total = sum(Path(p).stat().st_size for p in paths)
-    if total > MAX_EPISODE_LOG_BYTES:
+    if (total_mb := _mb_beyond(paths, MAX_EPISODE_LOG_BYTES)) is not None:
         raise ValueError(
-            f"the episode logs given are {total / 1e6:.0f} MB in all; the money, lag and fog fits read at "
+            f"the episode logs given are {total_mb:.0f} MB in all; the money, lag and fog fits read at "
             f"most {MAX_EPISODE_LOG_BYTES / 1e6:.0f} MB at once (they hold the parsed episodes, ~7 MB a MB "
             "of log: a paper-protocol study of 100 participants, 302 MB of hunts, took 2.2 GB; so that is "
             "~330 such participants): fit the participants in parts (study:ID --participants ...)"
@@ -200,6 +199,12 @@ def whose(paths: Sequence[Path], labels: Mapping | None) -> list[str | None]:
     return [labels[p].participant if p in labels else None for p in paths]
 
 
+def _mb_beyond(paths: Sequence[Path], limit_bytes: int) -> float | None:
+    """The files' total size in MB when it is beyond `limit_bytes` (a fit refuses them), else None."""
+    total = sum(Path(p).stat().st_size for p in paths)
+    return total / 1e6 if total > limit_bytes else None
+
+
 # What the episode fits read at once (they hold every parsed episode: ~7 bytes a byte of log, measured on
 # the paper protocol's hunts by benchmarks/bench_fit_study.py); the limit keeps that near 7 GB
 MAX_EPISODE_LOG_BYTES = 1_000_000_000
@@ -218,10 +223,9 @@ def load_passive_logs(
     from sim.passive_log import read_passive_log
     from strategies.fit.passive import check_trial
 
-    total = sum(Path(p).stat().st_size for p in paths)
-    if total > MAX_PASSIVE_LOG_BYTES:
+    if (total_mb := _mb_beyond(paths, MAX_PASSIVE_LOG_BYTES)) is not None:
         raise ValueError(
-            f"the passive logs given are {total / 1e6:.0f} MB in all; fit passive reads at most "
+            f"the passive logs given are {total_mb:.0f} MB in all; fit passive reads at most "
             f"{MAX_PASSIVE_LOG_BYTES / 1e6:.0f} MB at once (its memory grows ~4 MB a MB of log: 100 MB took "
             "517 MB; a paper-protocol participant's log is ~0.2 MB, so that is ~2,500 participants): fit the "
             "participants in parts (study:ID --participants ...)"
