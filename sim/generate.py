@@ -1,9 +1,11 @@
-"""Building blocks for worlds, and a seeded generator of rooms-and-corridors scenarios.
+"""Building blocks for worlds, and seeded generators of three families of scenarios.
 
-Everything here returns scenario dictionaries in the JSON form of `sim.scenario` (no file I/O); load
-them with `sim.scenario.parse_scenario`. The generator retries target placement until every target is
-observable from reachable free space (`sim.reachability.reachability_report`). Target ids are shuffled
-with a fixed seed (`scenario_dict`'s `id_seed`; the generator's own seed), never in placement order.
+The families: rooms and corridors (`generate_rooms_and_corridors`), a long corridor lined with rooms
+(`generate_corridor_rooms`) and a perfect maze (`generate_maze`). Everything here returns scenario
+dictionaries in the JSON form of `sim.scenario` (no file I/O); load them with
+`sim.scenario.parse_scenario`. Each generator retries target placement until every target is observable
+from reachable free space (`sim.reachability.reachability_report`). Target ids are shuffled with a fixed
+seed (`scenario_dict`'s `id_seed`; the generator's own seed), never in placement order.
 """
 
 from __future__ import annotations
@@ -16,9 +18,16 @@ import numpy as np
 
 from sim.geometry import point_segment_distance, points_in_polygon
 from sim.reachability import reachability_report
-from sim.scenario import default_model_spec, parse_scenario, scenario_json
+from sim.scenario import AGENT_DEFAULTS, default_model_spec, parse_scenario, scenario_json
 
 Polygon = list[list[float]]
+Region = tuple[float, float, float, float]
+
+#: How many placements a generator tries before it gives up on making every target observable.
+PLACEMENT_ATTEMPTS = 50
+#: The narrowest passage, door excepted, that a generator builds: the robot's 0.4 m body plus room for a
+#: target 0.35 m from both walls (`place_targets`' default clearance).
+MIN_PASSAGE_M = 1.0
 
 
 def rect(x0: float, y0: float, x1: float, y1: float) -> Polygon:
@@ -166,6 +175,43 @@ def scenario_dict(
     return scenario_json(parse_scenario(data, scenario_id), list(aliases))
 
 
+def clip_to_workspace(polygons: Sequence[Polygon], width_m: float, height_m: float) -> list[Polygon]:
+    """Axis-aligned rectangles clipped to the workspace, those left without area dropped: the outer walls
+    are the workspace boundary itself, so a wall may run up to it (or past it) and be cut there."""
+    clipped = [[[min(max(x, 0.0), width_m), min(max(y, 0.0), height_m)] for x, y in p] for p in polygons]
+    return [p for p in clipped if abs(p[1][0] - p[0][0]) > 1e-9 and abs(p[2][1] - p[1][1]) > 1e-9]
+
+
+def _observable_scenario(
+    rng: np.random.Generator,
+    seed: int,
+    scenario_id: str,
+    description: str,
+    width_m: float,
+    height_m: float,
+    obstacles: list[dict[str, Any]],
+    start: tuple[float, float, float],
+    n_targets: int,
+    *,
+    regions: Sequence[Region],
+    keep_away: Sequence[tuple[float, float, float]] = (),
+) -> dict[str, Any]:
+    """Place targets (`place_targets`) until every one is observable from reachable free space, and return
+    that scenario: a world whose target cannot be seen is no hunt. Gives up after PLACEMENT_ATTEMPTS."""
+    for _ in range(PLACEMENT_ATTEMPTS):
+        positions = place_targets(
+            rng, obstacles, width_m, height_m, n_targets, regions=regions, keep_away=keep_away
+        )
+        data = scenario_dict(
+            scenario_id, description, width_m, height_m, obstacles, positions, start, id_seed=seed
+        )
+        if not reachability_report(parse_scenario(data, data["id"])):
+            return data
+    raise ValueError(
+        f"seed {seed}: could not place {n_targets} observable targets in {PLACEMENT_ATTEMPTS} attempts"
+    )
+
+
 def generate_rooms_and_corridors(
     seed: int,
     n_targets: int,
@@ -233,33 +279,259 @@ def generate_rooms_and_corridors(
                 cx = float(rng.uniform(c * room_w + 1.5 + bw / 2, (c + 1) * room_w - 1.5 - bw / 2))
                 cy = float(rng.uniform(y0 + 1.5 + bh / 2, y1 - 1.5 - bh / 2))
                 polys.append(box(cx, cy, bw, bh))
-    # Clip wall pieces to the workspace (outer walls are the boundary itself).
-    polys = [[[min(max(x, 0.0), width_m), min(max(y, 0.0), height_m)] for x, y in p] for p in polys]
-    polys = [p for p in polys if abs(p[1][0] - p[0][0]) > 1e-9 and abs(p[2][1] - p[1][1]) > 1e-9]
-    obstacles = obstacles_from(polys)
+    obstacles = obstacles_from(clip_to_workspace(polys, width_m, height_m))
     start = (1.0, (corridor_y0 + corridor_y1) / 2, 0.0)
     corridor = (0.0, corridor_y0, width_m, corridor_y1)
-    regions = [*rooms, corridor]
-    for _ in range(50):
-        positions = place_targets(
-            rng,
-            obstacles,
-            width_m,
-            height_m,
-            n_targets,
-            regions=regions,
-            keep_away=[(start[0], start[1], 1.5)],
+    return _observable_scenario(
+        rng,
+        seed,
+        f"rooms-s{seed}-r{n_targets}",
+        f"Generated rooms and corridors: {rows}×{cols} rooms, seed {seed}, {n_targets} targets.",
+        width_m,
+        height_m,
+        obstacles,
+        start,
+        n_targets,
+        regions=[*rooms, corridor],
+        keep_away=[(start[0], start[1], 1.5)],
+    )
+
+
+def _check_seed_and_targets(seed: int, n_targets: int) -> None:
+    if seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed}")
+    if n_targets < 1:
+        raise ValueError(f"n_targets must be >= 1, got {n_targets}")
+
+
+def _check_positive(**lengths_m: float) -> None:
+    """Each keyword a finite number > 0 (NaN fails too), else a ValueError naming it."""
+    for name, value in lengths_m.items():
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {value}")
+
+
+def _box_gap_m(box_m: Polygon, x0: float, y0: float, x1: float, y1: float) -> float:
+    """Distance between an axis-aligned box (as `rect` gives it) and the axis-aligned rectangle
+    (x0, y0)–(x1, y1), which may be a segment; 0 where they touch or overlap."""
+    (bx0, by0), (bx1, by1) = box_m[0], box_m[2]
+    dx = max(0.0, bx0 - max(x0, x1), min(x0, x1) - bx1)
+    dy = max(0.0, by0 - max(y0, y1), min(y0, y1) - by1)
+    return math.hypot(dx, dy)
+
+
+def generate_corridor_rooms(
+    seed: int,
+    n_targets: int,
+    *,
+    length_m: float = 40.0,
+    width_m: float = 11.0,
+    corridor_m: float = 3.0,
+    rooms_per_side: int = 8,
+    door_m: float = 1.0,
+    thickness_m: float = 0.15,
+    furniture_p: float = 0.3,
+) -> dict[str, Any]:
+    """A seeded world: a corridor along x through the middle of a `length_m` × `width_m` workspace, with
+    `rooms_per_side` rooms on each side, each opening onto the corridor by one door of `door_m`.
+
+    Rooms are closed to each other (full walls), so every room is a dead end off the corridor: the world
+    tests how a strategy orders many small detours. Each door sits at a seeded place along its room's
+    corridor wall. Each room gets a box of furniture with probability `furniture_p`, kept >= 1 m from
+    its door (so the door stays passable), >= 0.6 m from the walls (so the robot's 0.4 m body can go
+    round it) and >= 0.5 m from the room's centre (so every room keeps free floor there). Targets are
+    spread round-robin over the rooms (alternating sides) and the corridor; the start is in the
+    corridor at x = 1 m facing +x, and no target lies within 1.5 m of it.
+    """
+    _check_seed_and_targets(seed, n_targets)
+    if rooms_per_side < 1:
+        raise ValueError(f"rooms_per_side must be >= 1, got {rooms_per_side}")
+    _check_positive(
+        length_m=length_m, width_m=width_m, corridor_m=corridor_m, door_m=door_m, thickness_m=thickness_m
+    )
+    if not 0.0 <= furniture_p <= 1.0:
+        raise ValueError(f"furniture_p must be a probability from 0 to 1, got {furniture_p}")
+    if corridor_m - thickness_m < MIN_PASSAGE_M:
+        raise ValueError(
+            f"corridor_m must leave a passage of >= {MIN_PASSAGE_M:g} m between its walls "
+            f"(corridor_m - thickness_m), got corridor_m={corridor_m:g}, thickness_m={thickness_m:g}"
         )
-        data = scenario_dict(
-            f"rooms-s{seed}-r{n_targets}",
-            f"Generated rooms and corridors: {rows}×{cols} rooms, seed {seed}, {n_targets} targets.",
-            width_m,
-            height_m,
-            obstacles,
-            positions,
-            start,
-            id_seed=seed,
+    room_w = length_m / rooms_per_side
+    room_d = (width_m - corridor_m) / 2
+    if room_d - thickness_m / 2 < MIN_PASSAGE_M:
+        raise ValueError(
+            f"width_m {width_m:g} leaves rooms {room_d:.3g} m deep beside the {corridor_m:g} m corridor; "
+            f"give width_m >= {corridor_m + 2 * (MIN_PASSAGE_M + thickness_m / 2):g}"
         )
-        if not reachability_report(parse_scenario(data, data["id"])):
-            return data
-    raise ValueError(f"seed {seed}: could not place {n_targets} observable targets in 50 attempts")
+    if room_w - thickness_m < MIN_PASSAGE_M:
+        raise ValueError(
+            f"length_m {length_m:g} leaves rooms {room_w:.3g} m wide for rooms_per_side {rooms_per_side}; "
+            f"give length_m >= {rooms_per_side * (MIN_PASSAGE_M + thickness_m):g} or fewer rooms_per_side"
+        )
+    min_door_m = 2 * AGENT_DEFAULTS["robot"]["radius_m"] + 0.2
+    if door_m < min_door_m:
+        raise ValueError(f"door_m must be >= {min_door_m:g} m for the robot's body to pass, got {door_m:g}")
+    if door_m + 2 * thickness_m > room_w:
+        raise ValueError(
+            f"door_m must be narrower than a room: door_m + 2 × thickness_m <= length_m / rooms_per_side "
+            f"= {room_w:.3g} m, got door_m={door_m:g}, thickness_m={thickness_m:g}"
+        )
+    rng = np.random.default_rng(seed)
+    corridor_y0 = room_d
+    corridor_y1 = room_d + corridor_m
+    clear_m = 0.6  # furniture to walls: the robot's body (0.4 m) with room to spare
+    polys: list[Polygon] = []
+    rooms: list[Region] = []
+    for y0, y1, y_wall in ((0.0, corridor_y0, corridor_y0), (corridor_y1, width_m, corridor_y1)):
+        doors: list[tuple[float, float]] = []
+        for c in range(rooms_per_side):
+            x0, x1 = c * room_w, (c + 1) * room_w
+            rooms.append((x0, y0, x1, y1))
+            # The door keeps a wall stub of thickness_m/2 beside each partition wall.
+            door_at = float(rng.uniform(x0 + door_m / 2 + thickness_m, x1 - door_m / 2 - thickness_m))
+            doors.append((door_at, door_m))
+            if c > 0:  # a full wall between this room and the previous one
+                polys += wall(x0, y0, x0, y1, thickness_m=thickness_m)
+            centre = ((x0 + x1) / 2, (y0 + y1) / 2)
+            if rng.random() < furniture_p:
+                for _ in range(20):  # a few tries; a room where no box fits keeps none
+                    bw, bh = float(rng.uniform(0.6, 1.6)), float(rng.uniform(0.6, 1.6))
+                    lo_x, hi_x = x0 + clear_m + bw / 2, x1 - clear_m - bw / 2
+                    lo_y, hi_y = y0 + clear_m + bh / 2, y1 - clear_m - bh / 2
+                    if lo_x > hi_x or lo_y > hi_y:
+                        continue
+                    piece = box(float(rng.uniform(lo_x, hi_x)), float(rng.uniform(lo_y, hi_y)), bw, bh)
+                    near_door = _box_gap_m(piece, door_at - door_m / 2, y_wall, door_at + door_m / 2, y_wall)
+                    if near_door >= 1.0 and _box_gap_m(piece, *centre, *centre) >= 0.5:
+                        polys.append(piece)
+                        break
+        # One corridor wall per side, the whole length, cut by that side's doors.
+        polys += wall(0.0, y_wall, length_m, y_wall, thickness_m=thickness_m, doors=doors)
+    obstacles = obstacles_from(clip_to_workspace(polys, length_m, width_m))
+    start = (1.0, (corridor_y0 + corridor_y1) / 2, 0.0)
+    below, above = rooms[:rooms_per_side], rooms[rooms_per_side:]
+    regions = [room for pair in zip(below, above, strict=True) for room in pair]
+    return _observable_scenario(
+        rng,
+        seed,
+        f"corridor-s{seed}-r{n_targets}",
+        f"Generated corridor with rooms: a {length_m:g} m corridor {corridor_m:g} m wide with "
+        f"{rooms_per_side} rooms on each side, each a dead end with one {door_m:g} m door; "
+        f"seed {seed}, {n_targets} targets.",
+        length_m,
+        width_m,
+        obstacles,
+        start,
+        n_targets,
+        regions=[*regions, (0.0, corridor_y0, length_m, corridor_y1)],
+        keep_away=[(start[0], start[1], 1.5)],
+    )
+
+
+Cell = tuple[int, int]
+
+
+def maze_passages(rng: np.random.Generator, cells_x: int, cells_y: int) -> set[tuple[Cell, Cell]]:
+    """The passages of a perfect maze on a `cells_x` × `cells_y` grid: pairs (a, b) of neighbouring cells
+    (i, j), a < b, that form a spanning tree (one path between any two cells, so cells_x × cells_y − 1
+    passages). A randomised depth-first search from cell (0, 0) (the recursive backtracker, iterative
+    here), which gives long winding corridors and few short dead ends."""
+    passages: set[tuple[Cell, Cell]] = set()
+    visited = {(0, 0)}
+    stack = [(0, 0)]
+    while stack:
+        i, j = stack[-1]
+        options = [
+            (a, b)
+            for a, b in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1))
+            if 0 <= a < cells_x and 0 <= b < cells_y and (a, b) not in visited
+        ]
+        if not options:
+            stack.pop()
+            continue
+        step = options[int(rng.integers(len(options)))]
+        passages.add(((i, j), step) if (i, j) < step else (step, (i, j)))
+        visited.add(step)
+        stack.append(step)
+    return passages
+
+
+def generate_maze(
+    seed: int,
+    n_targets: int,
+    *,
+    cells_x: int = 6,
+    cells_y: int = 6,
+    cell_m: float = 3.0,
+    thickness_m: float = 0.15,
+) -> dict[str, Any]:
+    """A seeded world: a perfect maze of `cells_x` × `cells_y` square cells of `cell_m`.
+
+    The passages are `maze_passages(np.random.default_rng(seed), cells_x, cells_y)`, a spanning tree, so
+    there is exactly one way between any two cells and every wrong turn ends in a dead end: the world
+    tests memory of where one has been. A passage is a whole cell side wide (minus the wall thickness);
+    every other side between two cells is a wall, and the workspace edge is the outer wall. Walls in
+    one line are merged into one piece and run on by half their thickness at each end, so corners
+    close. The start is the centre of cell (0, 0) facing +x; targets are spread round-robin over the
+    cells, none within 1 m of the start (less in cells under 3 m), so the robot does not start on one.
+    """
+    _check_seed_and_targets(seed, n_targets)
+    for name, count in (("cells_x", cells_x), ("cells_y", cells_y)):
+        if count < 1:
+            raise ValueError(f"{name} must be >= 1, got {count}")
+    _check_positive(cell_m=cell_m, thickness_m=thickness_m)
+    if cell_m - thickness_m < MIN_PASSAGE_M:
+        raise ValueError(
+            f"cell_m must leave passages of >= {MIN_PASSAGE_M:g} m (cell_m - thickness_m), "
+            f"got cell_m={cell_m:g}, thickness_m={thickness_m:g}"
+        )
+    rng = np.random.default_rng(seed)
+    passages = maze_passages(rng, cells_x, cells_y)
+    h = thickness_m / 2
+    polys: list[Polygon] = []
+
+    def runs(closed: Sequence[bool]) -> list[tuple[int, int]]:
+        """The maximal runs [k0, k1) of consecutive True in `closed`."""
+        out, k0 = [], None
+        for k, shut in enumerate([*closed, False]):
+            if shut and k0 is None:
+                k0 = k
+            elif not shut and k0 is not None:
+                out.append((k0, k))
+                k0 = None
+        return out
+
+    for i in range(1, cells_x):  # the line x = i · cell_m, between columns i − 1 and i
+        closed = [((i - 1, j), (i, j)) not in passages for j in range(cells_y)]
+        for j0, j1 in runs(closed):
+            x = i * cell_m
+            polys += wall(x, j0 * cell_m - h, x, j1 * cell_m + h, thickness_m=thickness_m)
+    for j in range(1, cells_y):  # the line y = j · cell_m, between rows j − 1 and j
+        closed = [((i, j - 1), (i, j)) not in passages for i in range(cells_x)]
+        for i0, i1 in runs(closed):
+            y = j * cell_m
+            polys += wall(i0 * cell_m - h, y, i1 * cell_m + h, y, thickness_m=thickness_m)
+    width_m, height_m = cells_x * cell_m, cells_y * cell_m
+    obstacles = obstacles_from(clip_to_workspace(polys, width_m, height_m))
+    start = (cell_m / 2, cell_m / 2, 0.0)
+    # 1 m, or less in small cells, where it must leave cell (0, 0) room for its targets
+    keep_away_m = min(1.0, cell_m / 2 - h - 0.35)
+    cells = [
+        (i * cell_m, j * cell_m, (i + 1) * cell_m, (j + 1) * cell_m)
+        for j in range(cells_y)
+        for i in range(cells_x)
+    ]
+    return _observable_scenario(
+        rng,
+        seed,
+        f"maze-s{seed}-r{n_targets}",
+        f"Generated maze: {cells_x}×{cells_y} cells of {cell_m:g} m, a perfect maze (one way between "
+        f"any two cells, every wrong turn a dead end); seed {seed}, {n_targets} targets.",
+        width_m,
+        height_m,
+        obstacles,
+        start,
+        n_targets,
+        regions=cells,
+        keep_away=[(start[0], start[1], keep_away_m)],
+    )

@@ -1,9 +1,13 @@
 """`treasurehunt scenario list|show|generate`.
 
-`generate` checks its options before building anything: --seed >= 0; 1 <= --targets <= 100; --width and
+`generate` builds one of three families (--family): `rooms` (the default; rows × cols rooms and a
+corridor), `corridor` (16 dead-end rooms off a 40 m corridor) or `maze` (a 6 × 6 perfect maze). It checks
+its options before building anything: --seed >= 0; 1 <= --targets <= 100; for rooms, --width and
 --height finite numbers in metres, at most 200; --rows, --cols 1 to 40, with every room at least 5 m × 5 m
 (--width / --cols >= 5 and (--height − the 2 m corridor) / --rows >= 5), the room the doors and furniture
-need. A bad value is refused naming the option, the value and what is allowed.
+need. The corridor and maze families have fixed dimensions: --rows, --cols, --width and --height given
+with them are refused rather than ignored, so that no option is silently without effect. A bad value is
+refused naming the option, the value and what is allowed.
 """
 
 from __future__ import annotations
@@ -18,6 +22,14 @@ MAX_TARGETS = 100
 MAX_SIDE_M = 200.0
 MIN_ROOM_M = 5.0
 CORRIDOR_M = 2.0  # sim.generate's default corridor width
+FAMILIES = ("rooms", "corridor", "maze")
+#: The options that shape only the rooms family: (option, attribute, default).
+ROOMS_OPTIONS = (
+    ("--rows", "rows", 2),
+    ("--cols", "cols", 3),
+    ("--width", "width", 20.0),
+    ("--height", "height", 20.0),
+)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -39,22 +51,26 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     show.set_defaults(handler=handle_show)
     gen = sub.add_parser(
         "generate",
-        help="generate a seeded rooms-and-corridors world",
-        description="Generate a rooms-and-corridors world: rows × cols rooms split by a corridor, "
-        "doors, furniture and targets placed from the seed.",
+        help="generate a seeded world: rooms and corridors, a corridor of rooms, or a maze",
+        description="Generate a seeded world: its walls, doors, furniture and targets come from the seed. "
+        "--family rooms (default): rows × cols rooms split by a corridor; corridor: a 40 m × 11 m world, "
+        "a corridor with 8 rooms on each side, one 1 m door each; maze: a 6 × 6 perfect maze of 3 m cells. "
+        "--rows, --cols, --width and --height shape the rooms family only and are refused with the others.",
     )
     gen.add_argument("--seed", type=int, required=True, help="generator seed (>= 0)")
     gen.add_argument("--targets", type=int, required=True, help=f"number of targets R (1 to {MAX_TARGETS})")
-    gen.add_argument("--rows", type=int, default=2, help="rows of rooms (default 2)")
-    gen.add_argument("--cols", type=int, default=3, help="columns of rooms (default 3)")
+    gen.add_argument("--family", choices=FAMILIES, default="rooms", help="which world family (default rooms)")
+    gen.add_argument("--rows", type=int, help="rows of rooms (default 2; rooms family only)")
+    gen.add_argument("--cols", type=int, help="columns of rooms (default 3; rooms family only)")
     gen.add_argument(
-        "--width", type=float, default=20.0, help=f"workspace width [m] (default 20, at most {MAX_SIDE_M:g})"
+        "--width",
+        type=float,
+        help=f"workspace width [m] (default 20, at most {MAX_SIDE_M:g}; rooms family only)",
     )
     gen.add_argument(
         "--height",
         type=float,
-        default=20.0,
-        help=f"workspace height [m] (default 20, at most {MAX_SIDE_M:g})",
+        help=f"workspace height [m] (default 20, at most {MAX_SIDE_M:g}; rooms family only)",
     )
     gen.add_argument("--out", metavar="FILE", help="write the scenario here (default: print it)")
     gen.set_defaults(handler=handle_generate)
@@ -114,10 +130,22 @@ def handle_show(args: argparse.Namespace) -> int:
 
 
 def _check_generate(args: argparse.Namespace) -> None:
+    """Refuse bad options (ValueError naming the option); for the rooms family, fill in the defaults of
+    the options not given (they are None until here, so that another family can tell they were given)."""
     if args.seed < 0:
         raise ValueError(f"--seed must be a non-negative integer, got {args.seed}")
     if not 1 <= args.targets <= MAX_TARGETS:
         raise ValueError(f"--targets must be from 1 to {MAX_TARGETS}, got {args.targets}")
+    given = [option for option, attribute, _ in ROOMS_OPTIONS if getattr(args, attribute) is not None]
+    if args.family != "rooms":
+        if given:
+            raise ValueError(
+                f"{', '.join(given)}: only for --family rooms; the {args.family} family has fixed dimensions"
+            )
+        return
+    for _, attribute, default in ROOMS_OPTIONS:
+        if getattr(args, attribute) is None:
+            setattr(args, attribute, default)
     most = int(MAX_SIDE_M // MIN_ROOM_M)  # rooms of MIN_ROOM_M in the widest workspace
     for option, value in (("--rows", args.rows), ("--cols", args.cols)):
         if not 1 <= value <= most:
@@ -142,12 +170,17 @@ def _check_generate(args: argparse.Namespace) -> None:
 
 
 def handle_generate(args: argparse.Namespace) -> int:
-    from sim.generate import generate_rooms_and_corridors
+    from sim.generate import generate_corridor_rooms, generate_maze, generate_rooms_and_corridors
 
     _check_generate(args)
-    data = generate_rooms_and_corridors(
-        args.seed, args.targets, width_m=args.width, height_m=args.height, rows=args.rows, cols=args.cols
-    )
+    if args.family == "corridor":
+        data = generate_corridor_rooms(args.seed, args.targets)
+    elif args.family == "maze":
+        data = generate_maze(args.seed, args.targets)
+    else:
+        data = generate_rooms_and_corridors(
+            args.seed, args.targets, width_m=args.width, height_m=args.height, rows=args.rows, cols=args.cols
+        )
     text = json.dumps(data, indent=1) + "\n"
     if args.out:
         output_path(args.out, "--out").write_text(text)

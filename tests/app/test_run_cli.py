@@ -134,6 +134,36 @@ def test_scenario_list_show_generate(tmp_path):
     assert proc.returncode == 2 and "--targets must be from 1 to 100, got 0" in proc.stderr
 
 
+@pytest.mark.parametrize("family,width_m,height_m", [("corridor", 40.0, 11.0), ("maze", 18.0, 18.0)])
+def test_scenario_generate_families(family, width_m, height_m, tmp_path, capsys):
+    from app.cli import main
+
+    out = tmp_path / f"{family}.json"
+    argv = ["scenario", "generate", "--family", family, "--seed", "4", "--targets", "12"]
+    assert main([*argv, "--out", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert data["id"] == f"{family}-s4-r12" and len(data["targets"]) == 12
+    assert (data["workspace"]["width_m"], data["workspace"]["height_m"]) == (width_m, height_m)
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out) == data  # seeded: the same world again
+    # the rooms family's shape options are refused with the others, not silently ignored
+    assert main([*argv, "--rows", "2", "--height", "20"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == (
+        f"treasurehunt: error: --rows, --height: only for --family rooms; the {family} family has fixed "
+        "dimensions"
+    )
+
+
+def test_scenario_generate_family_is_checked():
+    proc = cli("scenario", "generate", "--family", "cave", "--seed", "1", "--targets", "3", check=False)
+    assert proc.returncode == 2 and "invalid choice: 'cave'" in proc.stderr and "Traceback" not in proc.stderr
+    rooms = json.loads(
+        cli("scenario", "generate", "--family", "rooms", "--seed", "7", "--targets", "5").stdout
+    )
+    assert rooms == json.loads(cli("scenario", "generate", "--seed", "7", "--targets", "5").stdout)
+
+
 def test_output_files_go_into_folders_created_for_them(tmp_path):
     from app.cli import main
 
