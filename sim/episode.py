@@ -43,7 +43,7 @@ from sim.interface import (
     TestOutcome,
     VisibleTarget,
 )
-from sim.sensors import EffectiveSensors, SensorSuite
+from sim.sensors import CONTACT_MARGIN_M, EffectiveSensors, SensorSuite
 from sim.world import Scenario
 
 
@@ -163,14 +163,18 @@ class Episode:
         sc = self.scenario
         self.start_pose = sc.start_pose
         if sc.start_region is not None:
+            # Clear by the contact distance, not the radius alone: a start within CONTACT_MARGIN_M of a
+            # wall began the episode in contact (a planner with nothing to plan then stayed so for 600 s).
             drawn = sc.start_region.draw(
-                sc.workspace, sc.agent.radius_m, np.random.Generator(np.random.PCG64(start_ss))
+                sc.workspace,
+                sc.agent.radius_m + CONTACT_MARGIN_M,
+                np.random.Generator(np.random.PCG64(start_ss)),
             )
             if drawn is None:
                 raise ValueError(
                     f"{sc.source}: agent.start_region: seed {self.seed} found no admissible start in "
                     f"{sc.start_region.MAX_TRIES} tries (inside the region, clear of obstacles by the "
-                    f"agent's radius {sc.agent.radius_m} m)"
+                    f"agent's radius {sc.agent.radius_m} m + {CONTACT_MARGIN_M} m)"
                 )
             self.start_pose = drawn
         self._dynamics = Dynamics(sc.workspace, sc.agent, self.start_pose, sc.dt_s)

@@ -31,6 +31,7 @@ import numpy as np
 
 from sim.geometry import point_segment_distance, points_in_polygon, segments_hit_edges
 from sim.model import MeasurementModel
+from sim.sensors import CONTACT_MARGIN_M
 from sim.world import (
     AgentBody,
     Limits,
@@ -393,12 +394,12 @@ def _start_region(ag: _Field, workspace: Workspace, agent: AgentBody) -> StartRe
     region = StartRegion(tuple(points), math.radians(theta[0]), math.radians(theta[1]))
     # The episode draws with up to MAX_TRIES candidates; a region that gives nothing to a fixed probe of
     # as many is refused here rather than in the middle of a run.
-    if region.draw(workspace, agent.radius_m, np.random.default_rng(0)) is None:
+    if region.draw(workspace, agent.radius_m + CONTACT_MARGIN_M, np.random.default_rng(0)) is None:
         raise rg.fail(
             key,
             f"no admissible start in {StartRegion.MAX_TRIES} random tries: the region needs points inside "
             f"the workspace, outside every obstacle and at least the agent's radius {agent.radius_m} m "
-            "from every wall",
+            f"+ {CONTACT_MARGIN_M} m (out of contact) from every wall",
         )
     return region
 

@@ -118,3 +118,18 @@ def test_region_round_trips_and_enters_the_hash():
 def test_bad_regions_are_refused_naming_the_field(region, match):
     with pytest.raises(ScenarioError, match=r"^r\.json: " + match):
         parse_scenario(with_region(region), "r.json")
+
+
+def test_a_drawn_start_is_never_in_contact():
+    """Starts were drawn clear by the radius alone, so some began inside the contact margin: in contact at
+    step 0 (a corridor world, seed 1 of `bench_stuck --random-start`: a planner stayed so for 600 s)."""
+    from sim.generate import generate_corridor_rooms
+    from sim.scenario import with_random_start
+
+    sc = with_random_start(parse_scenario(generate_corridor_rooms(1, 16), "corridor"))
+    in_contact = []
+    for seed in range(300):
+        ep = Episode(sc, "none", seed)
+        if ep.reset().contact:
+            in_contact.append((seed, ep.start_pose))
+    assert in_contact == []
