@@ -31,14 +31,19 @@ from concurrent.futures import ProcessPoolExecutor
 from sim.episode import Episode
 from sim.log import MemoryLog
 from sim.runner import run_episode
-from sim.scenario import load_scenario
+from sim.scenario import load_scenario, with_random_start
 from strategies.registry import make_strategy, strategy_names
 from testkit.stuck import (
     CONTACT_SHARE_MAX,
+    FAMILY_WORLDS,
+    LIVELOCK_S,
     NO_PROGRESS_S,
     PILLAR_WORLDS,
+    SPIN_TURNS,
+    FamilyWorld,
     PillarWorld,
     pillar_scenario,
+    strategy_problems,
     stuck_report,
 )
 
@@ -48,11 +53,17 @@ LARGE_WORLDS = tuple(
 )
 
 
-def _scenario(name: str):
-    for w in (*PILLAR_WORLDS, *LARGE_WORLDS):
-        if w.id == name:
-            return pillar_scenario(w)
-    return load_scenario(name)
+def _scenario(name: str, random_start: bool = False):
+    """A generated world by id (pillars, or `corridor-sN-rM` / `maze-sN-rM` of any seed and target count),
+    else a shipped scenario; with `random_start`, its start pose drawn from the episode's seed."""
+    family, _, rest = name.partition("-s")
+    seed, _, targets = rest.partition("-r")
+    if family in ("corridor", "maze") and seed.isdigit() and targets.isdigit():
+        sc = pillar_scenario(FamilyWorld(family, int(seed), int(targets)))
+    else:
+        sc = next((pillar_scenario(w) for w in (*PILLAR_WORLDS, *LARGE_WORLDS) if w.id == name), None)
+        sc = load_scenario(name) if sc is None else sc
+    return with_random_start(sc) if random_start else sc
 
 
 def _warm_up(strategies: list[str]) -> None:
@@ -62,9 +73,9 @@ def _warm_up(strategies: list[str]) -> None:
         run_episode(Episode(sc, "none", 0), make_strategy(strategy), log=MemoryLog(), max_steps=300)
 
 
-def one(job: tuple[str, str, str, int, float]) -> dict:
-    strategy, world, condition, seed, horizon_s = job
-    sc = _scenario(world)
+def one(job: tuple[str, str, str, int, float, bool]) -> dict:
+    strategy, world, condition, seed, horizon_s, random_start = job
+    sc = _scenario(world, random_start)
     ep = Episode(sc, condition, seed)
     log = MemoryLog()
     t0 = time.perf_counter()
@@ -82,11 +93,13 @@ def one(job: tuple[str, str, str, int, float]) -> dict:
         "collisions": r.collisions,
         "no_progress_s": r.longest_no_progress_s,
         "no_progress_from_s": r.no_progress_from_s,
+        "livelock_s": r.longest_livelock_s,
+        "turns_in_place": r.most_turns_in_place,
         "found": r.found,
         "classified": r.classified,
         "n_targets": r.n_targets,
         "wall_s": round(wall_s, 2),
-        "stuck": r.problems(),
+        "stuck": strategy_problems(strategy, log.rows),
     }
 
 
@@ -95,7 +108,12 @@ def main() -> None:
     ap.add_argument(
         "--strategies", default=",".join(n for n in strategy_names() if n not in ("replay", "lagged"))
     )
-    ap.add_argument("--worlds", default=",".join(w.id for w in PILLAR_WORLDS))
+    ap.add_argument(
+        "--worlds",
+        default=",".join(w.id for w in (*PILLAR_WORLDS, *FAMILY_WORLDS)),
+        help="generated worlds (pillars-…, corridor-sN-rM, maze-sN-rM) or shipped scenarios",
+    )
+    ap.add_argument("--random-start", action="store_true", help="start poses drawn from the seeds")
     ap.add_argument("--conditions", default="none,money,fog")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--horizon", type=float, default=600.0, help="seconds per episode (default 600)")
@@ -105,7 +123,7 @@ def main() -> None:
     ap.add_argument("--out")
     args = ap.parse_args()
     jobs = [  # strategies innermost: machine noise hits them alike
-        (s, w, c, seed, args.horizon)
+        (s, w, c, seed, args.horizon, args.random_start)
         for seed in range(1, args.seeds + 1)
         for w in args.worlds.split(",")
         for c in args.conditions.split(",")
@@ -131,7 +149,10 @@ def main() -> None:
                 + ("  STUCK: " + "; ".join(row["stuck"]) if row["stuck"] else ""),
                 flush=True,
             )
-    print(f"\nthresholds: contact share > {CONTACT_SHARE_MAX:.0%}, no progress >= {NO_PROGRESS_S:g} s")
+    print(
+        f"\nthresholds: contact share > {CONTACT_SHARE_MAX:.0%}, no progress >= {NO_PROGRESS_S:g} s, "
+        f"livelock >= {LIVELOCK_S:g} s, spinning > {SPIN_TURNS:g} turns in place"
+    )
     print(
         "strategy          episodes stuck  contact_s  collisions  no_progress_s  found  classified  wall_s"
         " (medians)"
@@ -156,6 +177,12 @@ def main() -> None:
             print(
                 f"  {s:<16} {med:6.2f} s  (simulated {sim:5.1f} s)  {args.ratio_to} / {s}: {ref / med:4.2f}×"
             )
+    if args.ratio_to:
+        everyone = statistics.median(r["wall_s"] for r in rows)
+        print(
+            f"  all strategies' episodes: median {everyone:.2f} s; {args.ratio_to}'s median is "
+            f"{ref / everyone:.2f}× it"
+        )
     if args.out:
         with open(args.out, "w") as f:
             json.dump({"command": vars(args), "episodes": rows}, f, indent=1)

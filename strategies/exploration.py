@@ -232,7 +232,7 @@ class WallFollow(_Deterministic):
     space and circling would never end, so it drives straight until it meets something and puts that on
     its side.
 
-    Two ways the follower would circle for ever, and what it does instead:
+    Three ways the follower would circle for ever, and what it does instead:
 
     - A wall seen far off on the side (clear S_P reaches 5 m) is not steered at: the turn it asks for is
       the full turn rate, a 0.27 m circle at full speed that never gets nearer the wall. Beyond
@@ -242,6 +242,10 @@ class WallFollow(_Deterministic):
       room that angle stays below half a turn (corners turn it away from the wall, door posts toward it),
       going round a free obstacle adds a full turn per lap. After `leave_after_turns` turns it turns away
       from the obstacle and drives straight for `leave_m` (or until blocked ahead), then follows again.
+    - A room whose way out is narrower than twice the distance kept from walls: following its inside goes
+      round it for ever, a net full turn *away* from the wall side per lap. After `leave_after_turns` such
+      turns the follower halves that distance (down to the body radius + 0.1 m) and keeps following, so
+      the next lap passes the way out; the set distance is back once the wall is lost in open space.
     """
 
     mode = "wall-follow"
@@ -265,11 +269,14 @@ class WallFollow(_Deterministic):
         self._leave_goal: float | None = None  # leaving an island: the heading to turn to first
         self._leave_steps = 0  # leaving an island: straight steps left
         self._limits = (task.agent.max_speed_mps, self._w_max)
+        self._distance_m = self.p.wall_distance_m  # kept from the wall (halved after a lap inside a room)
+        self._min_distance_m = min(self.p.wall_distance_m, task.agent.radius_m + 0.1)
 
     def restart(self, obs: Observation) -> None:
         self._lost_steps = self._curl_steps  # no wall followed yet: look for one straight ahead
         self._wound_rad, self._theta = 0.0, None
         self._leave_goal, self._leave_steps = None, 0
+        self._distance_m = self.p.wall_distance_m
 
     def motion(self, obs: Observation) -> tuple[float, float]:
         p, d = self.p, self._depth
@@ -278,6 +285,12 @@ class WallFollow(_Deterministic):
             self._wound_rad += self._toward * wrap_angle(theta - self._theta)
         self._theta = theta
         away = -self._toward * self._w_max
+        if self._wound_rad <= -p.leave_after_turns * 2.0 * math.pi:
+            # Round the inside of a room (a net turn away from the wall side): its way out is narrower
+            # than twice the distance kept from walls (lab-3's left compartment, 0.78 m at its exit,
+            # looped 198 s at 0.45 m). Follow closer, halving the distance down to the body's clearance.
+            self._wound_rad = 0.0
+            self._distance_m = max(self._min_distance_m, self._distance_m / 2.0)
         if self._wound_rad >= p.leave_after_turns * 2.0 * math.pi:  # round a free obstacle: leave it
             self._wound_rad = 0.0
             self._leave_goal = wrap_angle(theta - self._toward * math.pi / 2)
@@ -306,9 +319,10 @@ class WallFollow(_Deterministic):
             if self._lost_steps <= self._curl_steps:
                 return self._v, self._toward * self._curl_w
             self._wound_rad = 0.0  # in open space: whatever comes next is another obstacle
+            self._distance_m = p.wall_distance_m
             return self._v, 0.0
         self._lost_steps = 0
-        error = side - p.wall_distance_m  # > 0: too far, turn toward the wall
+        error = side - self._distance_m  # > 0: too far, turn toward the wall
         w = max(-self._w_max, min(self._w_max, self._toward * p.turn_gain * error))
         return self._v, w
 

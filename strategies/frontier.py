@@ -152,7 +152,7 @@ class FrontierExplore:
         self._drive = Drive.of(p, self._v_max, self._w_max, shut_at_stop_gap=False)
         self._backoff = Backoff(p.backoff_steps, p.backoff_speed_frac * self._v_max)
         self._progress = Progress(p.stuck_steps, p.stuck_m)
-        self._wander = Wander(np.random.default_rng(seed), p.stop_gap_m + 0.1)
+        self._wander = Wander(np.random.default_rng(seed), p.stop_gap_m + 0.1, task.agent.radius_m)
         self.grid_: OccupancyGrid | None = None  # learned: made at the first observation, centred on its pose
         self._scanned_pose: tuple[float, float, float] | None = None
         self._front_gap_m = math.inf
@@ -310,5 +310,5 @@ class FrontierExplore:
                 self._fallback = "none"
                 self._progress.restart(x, y, k)
                 return self._follow(obs.pose)
-        error = self._wander.error(theta, self._front_gap_m, obs.contact)
+        error = self._wander.error(theta, self._front_gap_m, obs.contact, obs.depth_m, self._angles)
         return Action(*self._steer(error), mode="frontier-wander")

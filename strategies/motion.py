@@ -193,25 +193,56 @@ class Progress:
 
 class Wander:
     """Wandering: a random heading drawn from the seed, a new one once the body faces it (within 0.1 rad)
-    and the corridor ahead is under `turn_away_gap_m` or it touches something."""
+    and the corridor ahead is under `turn_away_gap_m` or it touches something. Given the depth rays, the
+    new heading is drawn among the rays along which the body fits for `OPEN_M` (uniformly over all
+    headings if there is none): drawn blind, in a doorway nearly every heading is blocked, and the robot
+    turned from one to the next on the spot (cells-explore in a corridor world's door: 3.4 turns in 20 s)."""
 
-    def __init__(self, rng: np.random.Generator, turn_away_gap_m: float) -> None:
+    OPEN_M = 1.0
+
+    def __init__(self, rng: np.random.Generator, turn_away_gap_m: float, body_radius_m: float = 0.0) -> None:
         self._rng = rng
         self.turn_away_gap_m = turn_away_gap_m
+        self.body_radius_m = body_radius_m
         self.heading_rad: float | None = None  # drawn at the first step of a wander
 
     def restart(self) -> None:
         """The next wander starts on a new heading."""
         self.heading_rad = None
 
-    def error(self, theta_rad: float, free_m: float, contact: bool) -> float:
-        """This step's heading error (a new heading, if drawn, is steered for from the next step)."""
+    def error(
+        self,
+        theta_rad: float,
+        free_m: float,
+        contact: bool,
+        depth_m: np.ndarray | None = None,
+        angles_rad: np.ndarray | None = None,
+    ) -> float:
+        """This step's heading error (a new heading, if drawn, is steered for from the next step);
+        `depth_m` at `angles_rad` (body frame) are this step's depth rays."""
         if self.heading_rad is None:
             self.heading_rad = self._draw()
         error = wrap_angle(self.heading_rad - theta_rad)
         if abs(error) < 0.1 and (free_m < self.turn_away_gap_m or contact):
-            self.heading_rad = self._draw()
+            open_rays = self._open_rays(depth_m, angles_rad)
+            if len(open_rays):
+                assert angles_rad is not None
+                ray = int(open_rays[self._rng.integers(len(open_rays))])
+                self.heading_rad = wrap_angle(theta_rad + float(angles_rad[ray]))
+            else:
+                self.heading_rad = self._draw()
         return error
+
+    def _open_rays(self, depth_m: np.ndarray | None, angles_rad: np.ndarray | None) -> np.ndarray:
+        """The rays along which the body fits for `OPEN_M`: no ray's end point lies in the body-wide
+        corridor `OPEN_M` long along it (a ray through a slit, or past a corner beside it, is no way out)."""
+        if depth_m is None or angles_rad is None or len(depth_m) == 0:
+            return np.zeros(0, dtype=int)
+        delta = angles_rad[None, :] - angles_rad[:, None]  # ray j as seen from heading i
+        ahead = depth_m[None, :] * np.cos(delta)
+        aside = depth_m[None, :] * np.abs(np.sin(delta))
+        in_corridor = (ahead > 0) & (ahead < self.OPEN_M - 1e-6) & (aside < self.body_radius_m)
+        return np.flatnonzero(~in_corridor.any(axis=1))
 
     def _draw(self) -> float:
         return float(self._rng.uniform(-math.pi, math.pi))

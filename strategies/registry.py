@@ -97,7 +97,7 @@ REGISTRY: Mapping[str, StrategySpec] = MappingProxyType(
                 "prm",
                 "strategies.planning.planner:prm_planner",
                 "strategies.planning.planner:PlannerParams",
-                "§Money planner: PRM roadmap, Dijkstra, exact budgeted choice (CP-SAT); turns in place idle",
+                "§Money planner: PRM roadmap, Dijkstra, exact budgeted choice (CP-SAT); idle: 1 turn, waits",
             ),
             StrategySpec(
                 "cells",

@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -85,7 +86,14 @@ class _Grid:
     straight from here to there (`line_clear`)?"""
 
     def __init__(
-        self, x0: float, y0: float, width_m: float, height_m: float, cell_m: float, inflate_m: float
+        self,
+        x0: float,
+        y0: float,
+        width_m: float,
+        height_m: float,
+        cell_m: float,
+        inflate_m: float,
+        tight_m: float | None = None,
     ):
         self.x0, self.y0, self.cell = x0, y0, cell_m
         self.nx = max(1, math.ceil(width_m / cell_m))
@@ -94,6 +102,10 @@ class _Grid:
         ix, iy = np.meshgrid(np.arange(self.nx), np.arange(self.ny))
         self.centres = np.column_stack([(ix.ravel() + 0.5) * cell_m + x0, (iy.ravel() + 0.5) * cell_m + y0])
         self.blocked = np.zeros(self.nx * self.ny, dtype=bool)
+        # With `tight_m` (the body's radius: no margin), a second grid for where the margin closes a way
+        # the body fits through (`SoftmaxMoney._explore`); None when not asked for.
+        self.tight_m = tight_m
+        self.tight = None if tight_m is None else np.zeros(self.nx * self.ny, dtype=bool)
         self._flat = np.arange(self.nx * self.ny).reshape(self.ny, self.nx)
         self.fine_m = cell_m / 4
         self.hit = np.zeros((self.ny * 4, self.nx * 4), dtype=bool)  # fine cells holding an obstacle point
@@ -112,11 +124,21 @@ class _Grid:
         hi = (np.maximum(p, q) + radius_m - (self.x0, self.y0)) / f
         x0, y0 = max(0, int(lo[0])), max(0, int(lo[1]))
         x1, y1 = min(self.hit.shape[1], int(hi[0]) + 1), min(self.hit.shape[0], int(hi[1]) + 1)
-        jy, jx = np.nonzero(self.hit[y0:y1, x0:x1])
-        if len(jx) == 0:
-            return True
-        pts = np.column_stack([(jx + x0 + 0.5) * f + self.x0, (jy + y0 + 0.5) * f + self.y0])
-        return bool(point_segment_distance(pts, p[None, :], q[None, :]).min() >= radius_m)
+        return _line_clear(
+            self.hit,
+            self.x0,
+            self.y0,
+            f,
+            float(p[0]),
+            float(p[1]),
+            float(q[0]),
+            float(q[1]),
+            radius_m,
+            x0,
+            y0,
+            x1,
+            y1,
+        )
 
     def cell_of(self, x: float, y: float) -> int:
         ix = min(self.nx - 1, max(0, int((x - self.x0) / self.cell)))
@@ -129,16 +151,19 @@ class _Grid:
             for a, b in zip(v, np.roll(v, -1, axis=0), strict=True):  # the edges, on the fine raster
                 n = max(2, math.ceil(math.dist(a, b) / (0.5 * self.fine_m)) + 1)
                 self._mark_hits(a + np.linspace(0.0, 1.0, n)[:, None] * (b - a))
+        grids = [(self.blocked, self.inflate)] + ([] if self.tight is None else [(self.tight, self.tight_m)])
         for vertices in polygons:
             v = np.asarray(vertices, dtype=float)
-            a, b = v, np.roll(v, -1, axis=0)
-            near = point_segment_distance(self.centres, a, b).min(axis=1) <= self.inflate
-            self.blocked |= near | points_in_polygon(self.centres, v)
+            gap = point_segment_distance(self.centres, v, np.roll(v, -1, axis=0)).min(axis=1)
+            inside = points_in_polygon(self.centres, v)
+            for blocked, inflate in grids:
+                blocked |= (gap <= inflate) | inside
         if boundary is not None:
             v = np.asarray(boundary, dtype=float)
             inside = points_in_polygon(self.centres, v)
-            near = point_segment_distance(self.centres, v, np.roll(v, -1, axis=0)).min(axis=1) <= self.inflate
-            self.blocked |= ~inside | near
+            gap = point_segment_distance(self.centres, v, np.roll(v, -1, axis=0)).min(axis=1)
+            for blocked, inflate in grids:
+                blocked |= ~inside | (gap <= inflate)
 
     def block_points(self, points: np.ndarray) -> None:
         """Block the cells whose centre lies within the inflation radius of these obstacle points. (It
@@ -147,21 +172,31 @@ class _Grid:
         its 0.3 m wide robot and pinned it there.)"""
         if len(points) == 0:
             return
-        self._mark_hits(points)
-        r = math.ceil(self.inflate / self.cell) + 1
-        dx, dy = (d.ravel() for d in np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1)))
-        ix = np.floor((points[:, 0] - self.x0) / self.cell).astype(int)[:, None] + dx[None, :]
-        iy = np.floor((points[:, 1] - self.y0) / self.cell).astype(int)[:, None] + dy[None, :]
-        cx = (ix + 0.5) * self.cell + self.x0 - points[:, 0:1]
-        cy = (iy + 0.5) * self.cell + self.y0 - points[:, 1:2]
-        ok = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny) & (cx * cx + cy * cy <= self.inflate**2)
-        self.blocked[iy[ok] * self.nx + ix[ok]] = True
+        r = math.ceil(max(self.inflate, self.tight_m or 0.0) / self.cell) + 1
+        tight = (self.tight_m**2, self.tight) if self.tight is not None else (-1.0, self.blocked)
+        _block_near(
+            points,
+            self.x0,
+            self.y0,
+            self.cell,
+            self.nx,
+            self.ny,
+            r,
+            self.inflate**2,
+            self.blocked,
+            *tight,
+            self.hit,
+            self.fine_m,
+        )
 
-    def distances(self, goals: np.ndarray, here: int, margin_m: float = 3.0) -> np.ndarray:
+    def distances(
+        self, goals: np.ndarray, here: int, margin_m: float = 3.0, blocked: np.ndarray | None = None
+    ) -> np.ndarray:
         """Path length from every cell to the nearest goal cell (inf where unreachable), searched in the
-        window spanning `here` and the goals plus `margin_m` (a big grid costs nothing where no one goes)."""
+        window spanning `here` and the goals plus `margin_m` (a big grid costs nothing where no one goes);
+        on `blocked` (default: the inflated grid)."""
         n = self.nx * self.ny
-        free = ~self.blocked
+        free = ~(self.blocked if blocked is None else blocked)
         free[here] = True  # the agent's own cell, even if inflation covers it
         goals = goals[free[goals]]
         dist = np.full(n, np.inf)
@@ -192,7 +227,13 @@ class _Grid:
         return dist
 
     def waypoint(
-        self, here: int, dist: np.ndarray, pos: np.ndarray, radius_m: float, lookahead: int = 4
+        self,
+        here: int,
+        dist: np.ndarray,
+        pos: np.ndarray,
+        radius_m: float,
+        lookahead: int = 4,
+        blocked: np.ndarray | None = None,
     ) -> tuple[np.ndarray | None, bool]:
         """A point a few cells down the distance field from `here` (None if `here` cannot reach a goal),
         and whether the way ahead now crosses a cell blocked since the field was computed. The point is
@@ -207,7 +248,7 @@ class _Grid:
             gap = np.hypot(*(self.centres[finite] - self.centres[here]).T)
             return (self.centres[finite[int(np.argmin(gap))]] if gap.min() <= 1.0 else None), True
         cells = [here]
-        blocked = False
+        shut = False
         for _ in range(lookahead):
             cell = cells[-1]
             iy, ix = divmod(cell, self.nx)
@@ -218,14 +259,74 @@ class _Grid:
                     best = jy * self.nx + jx
             if best == cell:
                 break
-            if self.blocked[best]:
-                blocked = True
+            if (self.blocked if blocked is None else blocked)[best]:
+                shut = True
                 break
             cells.append(best)
         for cell in cells[:1:-1]:  # the farthest first; the next cell is the fallback
             if self.line_clear(pos, self.centres[cell], radius_m):
-                return self.centres[cell], blocked
-        return self.centres[cells[min(1, len(cells) - 1)]], blocked
+                return self.centres[cell], shut
+        return self.centres[cells[min(1, len(cells) - 1)]], shut
+
+
+@numba.njit(cache=True, nogil=True)
+def _block_near(
+    points, x0, y0, cell, nx, ny, r, inflate2, blocked, tight2, tight, hit, fine_m
+):  # pragma: no cover - compiled
+    """`_Grid.block_points`, compiled: each point marked on the fine raster `hit`, and the cells within
+    the inflation blocked (and within the tight radius on `tight`; `tight2` < 0: none). The numpy version
+    (a (points × stencil) array per step) was a third of the strategy's time. The same arithmetic in the
+    same order, so the same cells to the bit (tests/strategies/test_softmax_money.py checks it against the
+    numpy form)."""
+    for p in range(points.shape[0]):
+        px = points[p, 0]
+        py = points[p, 1]
+        jx = math.floor((px - x0) / fine_m)
+        jy = math.floor((py - y0) / fine_m)
+        if 0 <= jx < hit.shape[1] and 0 <= jy < hit.shape[0]:
+            hit[jy, jx] = True
+        cx0 = math.floor((px - x0) / cell)
+        cy0 = math.floor((py - y0) / cell)
+        for dy in range(-r, r + 1):
+            iy = cy0 + dy
+            if iy < 0 or iy >= ny:
+                continue
+            cy = (iy + 0.5) * cell + y0 - py
+            for dx in range(-r, r + 1):
+                ix = cx0 + dx
+                if ix < 0 or ix >= nx:
+                    continue
+                cx = (ix + 0.5) * cell + x0 - px
+                d2 = cx * cx + cy * cy
+                if d2 <= inflate2:
+                    blocked[iy * nx + ix] = True
+                if d2 <= tight2:
+                    tight[iy * nx + ix] = True
+
+
+@numba.njit(cache=True, nogil=True)
+def _line_clear(hit, gx0, gy0, f, px, py, qx, qy, radius_m, x0, y0, x1, y1):  # pragma: no cover - compiled
+    """`_Grid.line_clear` over the window [y0:y1, x0:x1] of the fine raster, compiled (in numpy it was a
+    sixth of the strategy's time): `sim.geometry.point_segment_distance`'s arithmetic in its order, so the
+    same answer (tests/strategies/test_softmax_money.py checks it against the numpy form)."""
+    abx = qx - px
+    aby = qy - py
+    length2 = abx * abx + aby * aby
+    for jy in range(y0, y1):
+        for jx in range(x0, x1):
+            if not hit[jy, jx]:
+                continue
+            cx = (jx + 0.5) * f + gx0
+            cy = (jy + 0.5) * f + gy0
+            relx = cx - px
+            rely = cy - py
+            t = (relx * abx + rely * aby) / length2 if length2 > 0 else 0.0
+            t = min(max(t, 0.0), 1.0)
+            dx = cx - (px + t * abx)
+            dy = cy - (py + t * aby)
+            if math.sqrt(dx * dx + dy * dy) < radius_m:
+                return False
+    return True
 
 
 class SoftmaxMoney:
@@ -262,6 +363,7 @@ class SoftmaxMoney:
         self._banned: set[int] = set()  # goal cells from which the target was not in S_I
         self._planned_k = 0
         self._explore_point: np.ndarray | None = None
+        self._explore_tight = False  # the explore point was chosen on the tight grid (out of a pocket)
         self._spin_left_rad = 0.0
         self._escape_point: np.ndarray | None = None  # straight out of a wall's inflation, onto the way
         self._aside: set[str] = set()  # targets with no way known (or none found) since the last explore leg
@@ -273,14 +375,15 @@ class SoftmaxMoney:
     def _ensure_grid(self, obs: Observation) -> _Grid:
         if self._grid is None:
             inflate = self._task.agent.radius_m + 0.1
+            tight = self._task.agent.radius_m
             if obs.obstacle_map is not None:
                 boundary = np.asarray(obs.obstacle_map[-1], dtype=float)
                 lo, hi = boundary.min(axis=0), boundary.max(axis=0)
-                grid = _Grid(lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1], 0.2, inflate)
+                grid = _Grid(lo[0], lo[1], hi[0] - lo[0], hi[1] - lo[1], 0.2, inflate, tight)
                 grid.block_polygons(obs.obstacle_map[:-1], obs.obstacle_map[-1])
             else:  # the workspace's extent is unknown: a square around the start, mapped from the depth rays
                 x, y, _ = obs.pose
-                grid = _Grid(x - 25.0, y - 25.0, 50.0, 50.0, 0.2, inflate)
+                grid = _Grid(x - 25.0, y - 25.0, 50.0, 50.0, 0.2, inflate, tight)
             self._grid = grid
         return self._grid
 
@@ -359,6 +462,13 @@ class SoftmaxMoney:
         v = self._v_max * max(0.0, math.cos(error)) ** 4 if abs(error) < math.pi / 2 else 0.0
         return Action(v, w, mode=mode)
 
+    def _face(self, obs: Observation, tx: float, ty: float) -> Action:
+        """Turn on the spot toward the target. (Steering at it, as going does, crept forward and off the
+        goal cell, then back on: a dither on one spot, see `_go_to`.)"""
+        x, y, th = obs.pose
+        error = wrap_angle(math.atan2(ty - y, tx - x) - th)
+        return Action(0.0, max(-self._w_max, min(self._w_max, 2.5 * error)), mode="face")
+
     def _go_to(self, obs: Observation, tid: str) -> Action:
         grid = self._ensure_grid(obs)
         tx, ty = self._detected[tid]
@@ -383,8 +493,10 @@ class SoftmaxMoney:
                     return self._set_aside(obs, tid)
                 self._banned |= set(np.flatnonzero(np.hypot(*(grid.centres - (x, y)).T) <= 0.5).tolist())
                 self._dist, self._facing = None, 0
-            return self._steer_to(obs, np.array([tx, ty]), "face")  # at the goal: turn it into S_I
-        self._facing = 0
+            return self._face(obs, tx, ty)  # at the goal: turn it into S_I
+        # `_facing` is not reset when the turn takes the body off the goal cell: it used to be, and facing a
+        # false alarm at a cell's edge (lab-3 under time, seed 12) went face, off, back, face for 144 s, the
+        # 3 s never reached, spinning 34 full turns on one spot (testkit/stuck.py's spinning check).
         if not replan:
             point, blocked = grid.waypoint(here, self._dist, pos, self._follow_m)
             replan = blocked and obs.k - self._planned_k >= 3  # a wall seen since (at most every 0.3 s)
@@ -397,7 +509,7 @@ class SoftmaxMoney:
                     return self._set_aside(obs, tid)
                 return self._steer_to(obs, self._escape_point, "go")
             if self._dist[here] == 0.0:
-                return self._steer_to(obs, np.array([tx, ty]), "face")
+                return self._face(obs, tx, ty)
             point, _ = grid.waypoint(here, self._dist, pos, self._follow_m)
         assert point is not None
         return self._steer_to(obs, point, "go")
@@ -481,17 +593,26 @@ class SoftmaxMoney:
             # A random reachable cell within 6 m: far enough to see new ground, near enough to plan cheaply.
             field = grid.distances(np.array([here]), here, margin_m=6.0)
             reachable = np.flatnonzero((field <= 6.0) & (field > 1.0) & ~grid.blocked)
+            self._explore_tight = False
+            if len(reachable) == 0 and not grid.blocked[here] and grid.tight is not None:
+                # A pocket: the margin closes every way out of here that the body fits through (a box
+                # 0.6 m from a wall, the 0.4 m robot between). It turned there for 580 s; now it leaves
+                # on the grid without the margin, and is back on the inflated one at the next point.
+                field = grid.distances(np.array([here]), here, margin_m=6.0, blocked=grid.tight)
+                reachable = np.flatnonzero((field <= 6.0) & (field > 1.0) & ~grid.tight)
+                self._explore_tight = len(reachable) > 0
             if len(reachable) == 0:  # inside the inflation of a wall (pressed against it): get out first
                 return self._leave_wall(obs, grid)
             self._explore_point = grid.centres[int(self.rng.choice(reachable))]
             self._dist = None
         goal = np.array([grid.cell_of(*self._explore_point)])
+        on = grid.tight if self._explore_tight else None
         if self._dist is None or not math.isfinite(self._dist[here]):
-            self._dist, self._planned_k = grid.distances(goal, here), obs.k
-        point, blocked = grid.waypoint(here, self._dist, pos, self._follow_m)
+            self._dist, self._planned_k = grid.distances(goal, here, blocked=on), obs.k
+        point, blocked = grid.waypoint(here, self._dist, pos, self._follow_m, blocked=on)
         if blocked and obs.k - self._planned_k >= 3:
-            self._dist, self._planned_k = grid.distances(goal, here), obs.k
-            point, _ = grid.waypoint(here, self._dist, pos, self._follow_m)
+            self._dist, self._planned_k = grid.distances(goal, here, blocked=on), obs.k
+            point, _ = grid.waypoint(here, self._dist, pos, self._follow_m, blocked=on)
         if point is None or not math.isfinite(self._dist[here]):
             self._explore_point = None
             return Action(0.0, self._w_max, mode="explore")

@@ -10,6 +10,10 @@ writes; the step rows' `contact`, `pose`, `visible`, `outcome` and the header's 
 | no progress | `NO_PROGRESS_S` pass, with a target unclassified, in which the robot neither gets |
 |             | farther than `STILL_RADII` body radii from where it last made progress, nor sees |
 |             | a target it had not seen, nor has a test decision accepted |
+| livelock    | `LIVELOCK_S` pass, with a target unclassified, inside `STILL_RADII` body radii of one |
+|             | spot while driving at least `LIVELOCK_PATH_M` — sightings and tests do not excuse it |
+| spinning    | with a target unclassified, the heading turns more than `SPIN_TURNS` full turns while |
+|             | the robot stays within one body radius of one spot |
 
 Thresholds, and why (the figures are in docs/results.md, "Robots: no stuck robots"):
 
@@ -28,6 +32,18 @@ Thresholds, and why (the figures are in docs/results.md, "Robots: no stuck robot
   found (wall-follow, prm-explore, softmax-money) stayed so for 150 s or more (spinning 153 s, pinned
   577 s, orbiting to the end), so a robot stuck in the first 140 s is caught inside the conformance
   test's 200 s; later ones by the benchmark (`benchmarks/bench_stuck.py`, full length).
+- Livelock (`LIVELOCK_S = 120`, `LIVELOCK_PATH_M = 10`): a robot that keeps moving without getting
+  anywhere — orbiting a door, shuttling between two goals — for two minutes, having driven 10 m (0.08 m/s
+  on average; the livelocks found drove ~0.27 m/s for 206-272 s inside 1 m, docs/results.md). It is the
+  no-progress check without its excuses: a robot that glimpses a new target now and then through a door
+  it never passes is still livelocked. Planners included (`idle_by_design` does not exempt it).
+- Spinning (`SPIN_TURNS = 6`): a full turn in place is a scan (the planners' S_P is a 90° sector, the
+  reactive heuristics turn round at a dead end), and a robot reading several targets from one spot turns
+  to face each: the most a working strategy turned on one spot in the conformance sweep is 5.2 turns (prm
+  under fog in lab-2, facing targets and false alarms in turn; random-walk redrawing its heading in a
+  corner 4.0). The spinning robots found turned 34-138 times (softmax-money dithering at a goal cell,
+  and in a pocket its margin closed) or for the whole episode (the planners with nothing to plan).
+  Planners included.
 - Targets left means some target unclassified. The paper's planners (`prm`, `cells`) turn in place by
   design when they have nothing to plan, having detected nothing or skipped what they detected
   (strategies/planning/planner.py, docs/results.md "Money", fog table): the no-progress check is not
@@ -46,6 +62,9 @@ import numpy as np
 CONTACT_SHARE_MAX = 0.25
 NO_PROGRESS_S = 60.0
 STILL_RADII = 5.0
+LIVELOCK_S = 120.0
+LIVELOCK_PATH_M = 10.0
+SPIN_TURNS = 6.0
 
 
 @dataclass(frozen=True)
@@ -59,6 +78,11 @@ class StuckReport:
     found: int  # targets seen at least once
     classified: int
     n_targets: int
+    longest_livelock_s: float = 0.0  # inside the still radius, with a target unclassified
+    livelock_from_s: float = 0.0
+    livelock_path_m: float = 0.0  # driven in that stretch
+    most_turns_in_place: float = 0.0  # full turns within one body radius, with a target unclassified
+    spin_from_s: float = 0.0
 
     @property
     def contact_share(self) -> float:
@@ -79,7 +103,41 @@ class StuckReport:
                 f"(within {self.still_radius_m:g} m, no new target, no accepted test; "
                 f"{self.classified} of {self.n_targets} classified)"
             )
+        if self.longest_livelock_s >= LIVELOCK_S:
+            out.append(
+                f"livelock: {self.longest_livelock_s:.1f} s within {self.still_radius_m:g} m "
+                f"from t = {self.livelock_from_s:.1f} s, driving {self.livelock_path_m:.1f} m "
+                f"({self.classified} of {self.n_targets} classified)"
+            )
+        if self.most_turns_in_place > SPIN_TURNS:
+            out.append(
+                f"spinning: {self.most_turns_in_place:.1f} full turns in place "
+                f"from t = {self.spin_from_s:.1f} s ({self.classified} of {self.n_targets} classified)"
+            )
         return out
+
+
+class _Stay:
+    """One stretch on one spot: its anchor, since when, and what was driven or turned in it."""
+
+    def __init__(self, radius_m: float) -> None:
+        self.radius_m = radius_m
+        self.anchor: tuple[float, float] | None = None
+        self.from_s = 0.0
+        self.path_m = 0.0
+        self.turn_rad = 0.0
+        self.last: tuple[float, float, float] | None = None
+
+    def step(self, x: float, y: float, theta: float, t_s: float, busy: bool) -> None:
+        """Add a pose; `busy` is False once every target is classified (the stretch ends)."""
+        away = self.anchor is None or math.hypot(x - self.anchor[0], y - self.anchor[1]) > self.radius_m
+        if not busy or away:
+            self.anchor, self.from_s, self.path_m, self.turn_rad = (x, y), t_s, 0.0, 0.0
+        elif self.last is not None:
+            lx, ly, lt = self.last
+            self.path_m += math.hypot(x - lx, y - ly)
+            self.turn_rad += abs((theta - lt + math.pi) % (2 * math.pi) - math.pi)
+        self.last = (x, y, theta)
 
 
 def stuck_report(rows: Iterable[Mapping[str, Any]], still_radius_m: float | None = None) -> StuckReport:
@@ -93,12 +151,16 @@ def stuck_report(rows: Iterable[Mapping[str, Any]], still_radius_m: float | None
     last_progress_s = 0.0
     longest, longest_from = 0.0, 0.0
     radius_m = still_radius_m or 0.0
+    stay = spin = _Stay(0.0)
+    livelock = (0.0, 0.0, 0.0)  # seconds, from, path
+    turns = (0.0, 0.0)  # full turns, from
     for row in rows:
         kind = row["type"]
         if kind == "header":
             n_targets = len(row["targets"])
             anchor = tuple(row["start_pose"][:2])
             radius_m = still_radius_m or STILL_RADII * row["body"]["radius_m"]
+            stay, spin = _Stay(radius_m), _Stay(row["body"]["radius_m"])
             continue
         if kind != "step":
             continue
@@ -107,7 +169,14 @@ def stuck_report(rows: Iterable[Mapping[str, Any]], still_radius_m: float | None
         contact += bool(row["contact"])
         collisions += bool(row["contact"]) and not was_contact
         was_contact = bool(row["contact"])
-        x, y = row["pose"][:2]
+        x, y, theta = row["pose"][:3]
+        busy = len(classified) < n_targets
+        stay.step(x, y, theta, t_s, busy)
+        spin.step(x, y, theta, t_s, busy)
+        if stay.path_m >= LIVELOCK_PATH_M and t_s - stay.from_s > livelock[0]:
+            livelock = (t_s - stay.from_s, stay.from_s, stay.path_m)
+        if spin.turn_rad / (2 * math.pi) > turns[0]:
+            turns = (spin.turn_rad / (2 * math.pi), spin.from_s)
         progress = math.hypot(x - anchor[0], y - anchor[1]) > radius_m
         new = set(row["visible"]) - seen
         if new:
@@ -132,7 +201,24 @@ def stuck_report(rows: Iterable[Mapping[str, Any]], still_radius_m: float | None
         len(seen),
         len(classified),
         n_targets,
+        round(livelock[0], 6),
+        round(livelock[1], 6),
+        round(livelock[2], 6),
+        round(turns[0], 6),
+        round(turns[1], 6),
     )
+
+
+# The detector's exceptions, each with its reason (the conformance test and bench_stuck share them):
+NOT_AGENTS = frozenset({"script"})  # the blind benchmark driver: an open-loop script, blind to what it sees
+IDLE_BY_DESIGN = frozenset({"prm", "cells"})  # the paper's planners stand still with nothing to plan
+
+
+def strategy_problems(strategy: str, rows: Iterable[Mapping[str, Any]]) -> list[str]:
+    """`stuck_report(rows).problems()` with the strategy's exceptions above."""
+    if strategy in NOT_AGENTS:
+        return []
+    return stuck_report(rows).problems(idle_by_design=strategy in IDLE_BY_DESIGN)
 
 
 # --- worlds --------------------------------------------------------------------------------------------
@@ -218,7 +304,34 @@ PILLAR_WORLDS = (
 )
 
 
-def pillar_scenario(world: PillarWorld) -> Any:
+@dataclass(frozen=True)
+class FamilyWorld:
+    """A world of one of `sim.generate`'s other families: a corridor with side rooms behind 1 m doors
+    (`generate_corridor_rooms`, 40 × 11 m, 16 rooms) or a perfect maze (`generate_maze`, 6 × 6 cells of
+    3 m), at the generator's defaults."""
+
+    family: str  # "corridor" or "maze"
+    seed: int
+    targets: int
+
+    @property
+    def id(self) -> str:
+        return f"{self.family}-s{self.seed}-r{self.targets}"
+
+    def build(self) -> dict[str, Any]:
+        from sim.generate import generate_corridor_rooms, generate_maze
+
+        make = {"corridor": generate_corridor_rooms, "maze": generate_maze}[self.family]
+        return make(self.seed, self.targets)
+
+
+# Chosen before any strategy was run on them, one world of each family: a target in every room of the
+# corridor world, one in every third maze cell.
+FAMILY_WORLDS = (FamilyWorld("corridor", 1, 16), FamilyWorld("maze", 1, 12))
+
+
+def pillar_scenario(world: PillarWorld | FamilyWorld) -> Any:
+    """The parsed scenario of a generated world (a pillar world or one of `FAMILY_WORLDS`)."""
     from sim.scenario import parse_scenario
 
     data = world.build()

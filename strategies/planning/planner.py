@@ -23,7 +23,8 @@ Each step (`act`):
 | 2 | the current target is read as planned (or none is left) | classify: argmax posterior | `plan-classify` |
 | 3 | the current target is in S_I | stand still, observe its next feature | `plan-read` |
 | 4 | a plan has a current target | follow the (shortcut) path to its pose, face it | `plan-go` |
-| 5 | nothing planned (faithful variant) | turn in place: S_P is a 90° sector | `plan-scan` |
+| 5 | nothing planned (faithful variant) | one full turn in place (S_P is a 90° sector), | `plan-scan` |
+|   |   | then stand still until there is something to plan | `plan-wait` |
 | 5 | nothing planned, `-explore` variant (not in the paper) | go to the nearest frontier | `plan-explore` |
 | 6 | `-explore`, no frontier left, a detected target left | plan given-up ones again, | `plan-classify` |
 |   |   | then classify at the posterior, one a step | |
@@ -39,19 +40,29 @@ was not in S_I once there, `give_up_after` times is left out of later plans. Tar
 posterior is all that is left.
 
 The paper's planners have no plan without a detected target; they are given nothing else to do
-(priority 5, faithful: turn in place). The exploring variants treat a frontier goal they make no progress
-toward (`stuck_m` in `stuck_steps`: a gap the rays see through but the body does not fit) as Yamauchi
-does, banned within `explore_ban_radius_m`, and look for the frontier again only every
-`explore_replan_steps` once none is left. Without these they stood at such a gap, or turned in place
-searching the whole map for a frontier at every step, with a target left (153 s of spinning in one run).
-With no frontier left, exploring can find nothing more; a target the plan skips or gave up is classified
-at its posterior then (it costs nothing: J does not change), after one more plan for the given-up ones
-from where the agent now is. Readings made here where the paper is silent: one observation pose
-per target (the nearest reachable candidate); D in the objective is the roadmap length, while the agent
-drives the path shortcut where segments are free; the default weights are `BudgetInstance`'s
-(ω_B = 1 per bit, ω_D = 0.01 per metre, ω_J = 0.01 per feature; see its docstring for why). On the online
-map unknown cells count as free (optimistic), and the roadmap is rebuilt at a re-plan when new walls were
-seen. The PRM's samples are seeded by the episode's seed (or `roadmap_seed`), so a run repeats itself.
+(priority 5, faithful). The paper says so of them under fog: they "face difficulties in moving and
+classifying targets, because of the lack of prior information", where the heuristics "are able to explore
+the workspace even when no targets were visible" (§Fog pressure). What S_P can give them from where they
+stand is one full turn's view, so they turn once (measured from the poses, so a turn blocked by a contact
+does not count) and then stand still (`plan-wait`): a second turn on one spot would see nothing the first
+did not, and a robot spinning for the rest of an episode is not what the paper describes. The turn is
+counted per place: once a plan has taken them more than a body radius away, they turn once more there. (A
+false alarm under fog, planned for a step and dropped, used to start the turn again on the same spot: 15
+full turns in lab-1.)
+
+The exploring variants treat a frontier goal they make no progress toward (`stuck_m` in `stuck_steps`: a
+gap the rays see through but the body does not fit) as Yamauchi does, banned within
+`explore_ban_radius_m`, and look for the frontier again only every `explore_replan_steps` once none is
+left. Without these they stood at such a gap, or turned in place searching the whole map for a frontier at
+every step, with a target left (153 s of spinning in one run). With no frontier left, exploring can find
+nothing more; a target the plan skips or gave up is classified at its posterior then (it costs nothing: J
+does not change), after one more plan for the given-up ones from where the agent now is. Readings made
+here where the paper is silent: one observation pose per target (the nearest reachable candidate); D in
+the objective is the roadmap length, while the agent drives the path shortcut where segments are free; the
+default weights are `BudgetInstance`'s (ω_B = 1 per bit, ω_D = 0.01 per metre, ω_J = 0.01 per feature; see
+its docstring for why). On the online map unknown cells count as free (optimistic), and the roadmap is
+rebuilt at a re-plan when new walls were seen. The PRM's samples are seeded by the episode's seed (or
+`roadmap_seed`), so a run repeats itself.
 """
 
 from __future__ import annotations
@@ -203,7 +214,10 @@ class RoadmapPlanner:
         self._explore_last_k = -(10**9)  # the last step spent exploring
         self._no_frontier = False  # the last frontier search found none
         self._forgiven = False  # given-up targets planned once more since the frontiers ran out
-        self._wander = Wander(np.random.default_rng(seed), p.stop_gap_m + 0.1)
+        self._wander = Wander(np.random.default_rng(seed), p.stop_gap_m + 0.1, task.agent.radius_m)
+        self._scan_last: tuple[int, float] = (-(10**9), 0.0)  # (k, heading) of the last idle step
+        self._scan_at = (math.inf, math.inf)  # where the current scan began
+        self._scanned_rad = 0.0  # turned in place there while idle
 
     # --------------------------------------------------------------------------------------------
     def act(self, obs: Observation) -> Action:
@@ -487,6 +501,15 @@ class RoadmapPlanner:
 
     def _idle(self, obs: Observation) -> Action:
         if not self.explore:
+            x, y, theta = obs.pose
+            last_k, last_theta = self._scan_last
+            if math.dist(self._scan_at, (x, y)) > self._task.agent.radius_m:  # somewhere new: a new scan
+                self._scan_at, self._scanned_rad = (x, y), 0.0
+            elif obs.k == last_k + 1:  # (steps spent on a plan in between turn it toward a target)
+                self._scanned_rad += abs((theta - last_theta + math.pi) % (2 * math.pi) - math.pi)
+            self._scan_last = (obs.k, theta)
+            if self._scanned_rad >= 2 * math.pi:
+                return Action(0.0, 0.0, mode="plan-wait")
             return Action(0.0, self._w_max, mode="plan-scan")
         p = self._p
         x, y, _ = obs.pose
@@ -537,7 +560,7 @@ class RoadmapPlanner:
                 return Action(0.0, 0.0, mode="plan-explore")
             self.plan_ = [s for s in self.plan_ if s.target_id != left[0]]
             return Action(0.0, 0.0, self._classify(obs, left[0]), mode="plan-classify")
-        error = self._wander.error(obs.pose[2], self._front_gap_m, obs.contact)
+        error = self._wander.error(obs.pose[2], self._front_gap_m, obs.contact, obs.depth_m, self._angles)
         return Action(*self._drive.steer(error, self._front_gap_m), mode="plan-wander")
 
     def _classify(self, obs: Observation, target_id: str) -> Classify:

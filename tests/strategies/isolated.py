@@ -49,8 +49,8 @@ def _seal() -> None:
             path = args[0]
             if isinstance(path, str | bytes) and str(path).endswith(CODE) and args[1] in (None, "r", "rb"):
                 return
-            if isinstance(path, str) and CACHE in path:
-                return
+            if isinstance(path, str) and (CACHE in path or path.endswith(CACHE[:-1])):
+                return  # (numba first opens the cache directory itself, to see that it may write there)
             raise PermissionError(f"the strategy process may not open {path!r}")
         if event.startswith(FORBIDDEN):
             raise PermissionError(f"the strategy process may not {event} {args[:1]!r}")

@@ -5,8 +5,9 @@ Each strategy runs in a spawned process that holds no world (see `isolated.py`);
 and only pickled TaskInfo and Observations cross over — all scenarios × conditions of one strategy in
 lockstep, one message per step. Each episode is then run again in-process, and the two logs must be
 identical, row for row. The stuck detector (`testkit/stuck.py`: share of steps in contact, no progress for
-60 s) reads those logs; `test_no_strategy_gets_stuck_on_generated_worlds` runs it on generated worlds with
-pillars as well, 150 s each (the full 600 s sweep is `benchmarks/bench_stuck.py`).
+60 s, livelock, spinning in place) reads those logs; `test_no_strategy_gets_stuck_on_generated_worlds` runs
+it on generated worlds as well — rooms with pillars, a corridor with side rooms, a maze — 150 s each (the
+full 600 s sweep is `benchmarks/bench_stuck.py`).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from sim.log import MemoryLog, dumps, end_row, header_row, step_row
 from sim.runner import run_episode
 from sim.scenario import load_scenario, shipped_scenarios
 from strategies.registry import make_strategy, strategy_names
-from testkit.stuck import PILLAR_WORLDS, pillar_scenario, stuck_report
+from testkit.stuck import FAMILY_WORLDS, NOT_AGENTS, PILLAR_WORLDS, pillar_scenario, strategy_problems
 from tests.strategies import isolated
 
 STRATEGIES = [
@@ -32,18 +33,12 @@ STRATEGIES = [
 SCENARIOS = sorted(shipped_scenarios())
 CONDITIONS = ["none", "time", "money", "fog", "time+money+fog"]
 STEPS = 2000
-# The stuck detector's exceptions, each with its reason:
-NOT_AGENTS = {"script"}  # the blind benchmark driver: an open-loop script that never reads what it sees
-IDLE_BY_DESIGN = {"prm", "cells"}  # the paper's planners turn in place with nothing to plan
 # Generated worlds, one condition each, 150 s apiece (all strategies: about half the shipped sweep).
-GENERATED = list(zip(PILLAR_WORLDS, ["none", "money", "fog"], strict=True))
+GENERATED = [
+    *zip(PILLAR_WORLDS, ["none", "money", "fog"], strict=True),
+    *zip(FAMILY_WORLDS, ["none", "fog"], strict=True),  # the corridor with side rooms, the maze
+]
 GENERATED_STEPS = 1500
-
-
-def stuck_problems(name: str, rows: list[dict]) -> list[str]:
-    if name in NOT_AGENTS:
-        return []
-    return stuck_report(rows).problems(idle_by_design=name in IDLE_BY_DESIGN)
 
 
 class Isolated:
@@ -137,7 +132,7 @@ def test_conformance(process):
             max_steps=STEPS,
         )
         assert rows == [dumps(r) for r in log.rows], f"{process.name} on {scenario_id}/{condition} differs"
-        stuck += [f"{scenario_id}/{condition}: {p}" for p in stuck_problems(process.name, log.rows)]
+        stuck += [f"{scenario_id}/{condition}: {p}" for p in strategy_problems(process.name, log.rows)]
     assert not stuck, f"{process.name} got stuck:\n" + "\n".join(stuck)
 
 
@@ -154,5 +149,5 @@ def test_no_strategy_gets_stuck_on_generated_worlds(name):
             log=log,
             max_steps=GENERATED_STEPS,
         )
-        stuck += [f"{world.id}/{condition}: {p}" for p in stuck_problems(name, log.rows)]
+        stuck += [f"{world.id}/{condition}: {p}" for p in strategy_problems(name, log.rows)]
     assert not stuck, f"{name} got stuck:\n" + "\n".join(stuck)

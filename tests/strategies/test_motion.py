@@ -141,3 +141,26 @@ def test_wander_draws_its_headings_from_the_seed_and_a_new_one_when_blocked_ahea
     assert w.heading_rad is None
     w.error(0.0, 1.0, False)
     assert w.heading_rad is not None and w.heading_rad != float(draws[2])
+
+
+def test_a_blocked_wanderer_turns_to_where_its_body_fits_not_to_a_slit():
+    """Drawn blind, a new heading in a doorway was nearly always blocked again: the robot turned from one
+    to the next on the spot. Now it is drawn among the rays along which the body fits for 1 m: no ray's
+    end point lies in the body-wide corridor ahead."""
+    from strategies.motion import Wander
+
+    angles = np.linspace(-math.pi / 4, math.pi / 4, 100)
+    depth = np.full(100, 0.8)  # a wall 0.8 m off
+    depth[55:] = 5.0  # an opening to the left, to the fan's edge
+    depth[20] = 5.0  # a slit: one ray sees far, its neighbours do not
+    corner = math.asin(0.2 / 0.8)  # a ray ending 0.8 m off at this angle touches the body's corridor
+    for seed in range(20):
+        wander = Wander(np.random.default_rng(seed), 0.15, body_radius_m=0.2)
+        wander.heading_rad = 0.0  # facing the wall, blocked: a new heading is drawn
+        wander.error(0.0, 0.05, False, depth, angles)
+        assert angles[54] + corner - 1e-9 <= wander.heading_rad <= angles[99] + 1e-9
+    # with no way for the body among the rays, the draw is over every heading, as before
+    wander = Wander(np.random.default_rng(0), 0.15, body_radius_m=0.2)
+    wander.heading_rad = 0.0
+    wander.error(0.0, 0.05, False, np.full(100, 0.8), angles)
+    assert wander.heading_rad == np.random.default_rng(0).uniform(-math.pi, math.pi)

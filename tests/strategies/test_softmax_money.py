@@ -11,7 +11,7 @@ import pytest
 from sim.episode import Episode
 from sim.log import MemoryLog, parse_rows
 from sim.runner import run_episode
-from sim.scenario import load_scenario
+from sim.scenario import load_scenario, parse_scenario
 from strategies.params import params_to_dict
 from strategies.registry import make_strategy
 from strategies.softmax_money import SoftmaxMoneyParams
@@ -103,6 +103,75 @@ def test_the_grid_blocks_exactly_the_cells_within_the_inflation_of_a_point():
     assert np.array_equal(grid.blocked, near) and near.sum() == 4
 
 
+def _block_points_numpy(grid, points):
+    """`_Grid.block_points`'s blocking as it was written in numpy before it was compiled (the reference)."""
+    r = math.ceil(grid.inflate / grid.cell) + 1
+    dx, dy = (d.ravel() for d in np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1)))
+    ix = np.floor((points[:, 0] - grid.x0) / grid.cell).astype(int)[:, None] + dx[None, :]
+    iy = np.floor((points[:, 1] - grid.y0) / grid.cell).astype(int)[:, None] + dy[None, :]
+    cx = (ix + 0.5) * grid.cell + grid.x0 - points[:, 0:1]
+    cy = (iy + 0.5) * grid.cell + grid.y0 - points[:, 1:2]
+    ok = (ix >= 0) & (ix < grid.nx) & (iy >= 0) & (iy < grid.ny) & (cx * cx + cy * cy <= grid.inflate**2)
+    blocked = np.zeros_like(grid.blocked)
+    blocked[iy[ok] * grid.nx + ix[ok]] = True
+    return blocked
+
+
+@pytest.mark.parametrize("inflate_m", [0.25, 0.3, 0.45])
+def test_the_compiled_blocking_blocks_what_the_numpy_form_blocks(inflate_m):
+    from strategies.softmax_money import _Grid
+
+    rng = np.random.default_rng(5)
+    grid = _Grid(-1.3, 2.1, 6.0, 5.0, 0.2, inflate_m)
+    # inside, on the edges and beyond the grid (those block only what lies on it); on cell boundaries too
+    points = np.concatenate(
+        [rng.uniform((-2.5, 1.0), (6.0, 8.5), size=(300, 2)), [[-1.3, 2.1], [4.7, 7.1], [-1.1, 2.3]]]
+    )
+    grid.block_points(points)
+    assert np.array_equal(grid.blocked, _block_points_numpy(grid, points))
+    assert 0 < grid.blocked.sum() < grid.blocked.size
+    marked = _Grid(-1.3, 2.1, 6.0, 5.0, 0.2, inflate_m)
+    marked._mark_hits(points)  # the numpy marking, which the known map's edges still use
+    assert np.array_equal(grid.hit, marked.hit) and grid.hit.any()
+    tight = _Grid(-1.3, 2.1, 6.0, 5.0, 0.2, inflate_m, tight_m=0.2)  # the margin-free grid beside it
+    tight.block_points(points)
+    assert np.array_equal(tight.blocked, grid.blocked)
+    assert np.array_equal(tight.tight, _block_points_numpy(_Grid(-1.3, 2.1, 6.0, 5.0, 0.2, 0.2), points))
+
+
+def _line_clear_numpy(grid, p, q, radius_m):
+    """`_Grid.line_clear` as it was written in numpy before it was compiled (the reference)."""
+    from sim.geometry import point_segment_distance
+
+    f = grid.fine_m
+    lo = (np.minimum(p, q) - radius_m - (grid.x0, grid.y0)) / f
+    hi = (np.maximum(p, q) + radius_m - (grid.x0, grid.y0)) / f
+    x0, y0 = max(0, int(lo[0])), max(0, int(lo[1]))
+    x1, y1 = min(grid.hit.shape[1], int(hi[0]) + 1), min(grid.hit.shape[0], int(hi[1]) + 1)
+    jy, jx = np.nonzero(grid.hit[y0:y1, x0:x1])
+    if len(jx) == 0:
+        return True
+    pts = np.column_stack([(jx + x0 + 0.5) * f + grid.x0, (jy + y0 + 0.5) * f + grid.y0])
+    return bool(point_segment_distance(pts, p[None, :], q[None, :]).min() >= radius_m)
+
+
+def test_the_compiled_line_test_answers_as_the_numpy_form():
+    from strategies.softmax_money import _Grid
+
+    rng = np.random.default_rng(9)
+    grid = _Grid(-0.7, 0.3, 6.0, 6.0, 0.2, 0.3)
+    grid.block_points(rng.uniform(-0.7, 6.3, size=(120, 2)))
+    answers = []
+    for _ in range(3000):
+        p, q = rng.uniform(-1.0, 7.0, size=(2, 2))
+        q = p if rng.random() < 0.02 else q  # a zero-length move too
+        radius = float(rng.choice([0.15, 0.25, 0.3]))
+        got = grid.line_clear(p, q, radius)
+        answers.append(got)
+        assert got == _line_clear_numpy(grid, p, q, radius), (p, q, radius)
+    assert 0.1 < np.mean(answers) < 0.9  # both answers are common
+
+
 def test_a_straight_escape_must_not_cross_what_was_hit():
     """Pressed against a wall (its centre one radius off it), the body may leave away from the wall but
     not through it."""
@@ -115,3 +184,31 @@ def test_a_straight_escape_must_not_cross_what_was_hit():
     assert grid.line_clear(here, np.array([1.0, 2.3]), 0.15)
     assert not grid.line_clear(here, np.array([2.6, 2.0]), 0.15)
     assert not grid.line_clear(here, np.array([1.0, 2.0]), 0.25)  # the body is already nearer than that
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_it_leaves_a_pocket_its_margin_closes(seed):
+    """Started inside a ring of walls whose four doors are 0.6 m wide: wider than the body (0.4 m), but the
+    grid's margin closes them. It turned there for the whole episode (71.6 full turns in 300 s; first seen
+    in a corridor world's room, between a box and two walls); now it leaves on the grid without the margin
+    and classifies the four targets outside. Squeezing through a door at the body's radius grazes it."""
+    from sim.generate import obstacles_from, scenario_dict, wall
+    from testkit.stuck import stuck_report
+
+    lo, hi = 3.2, 4.8
+    pieces = []
+    for x0, y0, x1, y1 in [(lo, lo, hi, lo), (lo, hi, hi, hi), (lo, lo, lo, hi), (hi, lo, hi, hi)]:
+        pieces += wall(x0, y0, x1, y1, doors=[((hi - lo) / 2, 0.6)])
+    targets = [(1.0, 1.0), (7.0, 7.0), (1.0, 7.0), (7.0, 1.0)]
+    data = scenario_dict(
+        "ring", "A ring of walls, 0.6 m doors.", 8.0, 8.0, obstacles_from(pieces), targets, (4, 4, 0)
+    )
+    log = MemoryLog()
+    run_episode(
+        Episode(parse_scenario(data, "ring"), "none", seed),
+        make_strategy("softmax-money"),
+        log=log,
+        max_steps=3000,
+    )
+    report = stuck_report(log.rows)
+    assert report.classified == 4 and report.most_turns_in_place < 3 and report.longest_no_progress_s < 60

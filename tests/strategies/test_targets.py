@@ -69,3 +69,31 @@ def test_pursuit_turns_in_place_when_close_but_off_axis():
 
     v, w = pursuit.motion(VisibleTarget("t", 0.5, 1.2, False))
     assert v == 0.0 and w == pytest.approx(ep.task.agent.max_turn_rate_radps)
+
+
+@pytest.mark.parametrize("strategy", ["adaptive-switch", "wall-follow", "frontier"])
+def test_money_changes_the_heuristics_only_where_the_budget_binds(strategy):
+    """Money leaves N_v unchanged for the heuristics (issue 27's sweep: only J differed). That is the
+    model: π_I stops reading at its confidence or when the budget is spent, and classifying costs nothing,
+    so a budget changes what is read, never whether a target is classified. With a budget the run never
+    reaches, the episode is the clear one step for step; with a tight one, reading stops at R and every
+    later target is classified without a feature read, from the posterior it has."""
+    from sim.log import MemoryLog
+    from sim.runner import run_episode
+    from sim.scenario import load_scenario
+    from strategies.registry import make_strategy
+
+    def steps(condition):
+        log = MemoryLog()
+        run_episode(Episode(load_scenario("webots-a-7"), condition, 3), make_strategy(strategy), log=log)
+        return [r for r in log.rows if r["type"] == "step"]
+
+    clear, loose = steps("none"), steps("money=1000")
+    assert [(r["pose"], r["test"], r["outcome"]) for r in clear] == [
+        (r["pose"], r["test"], r["outcome"]) for r in loose
+    ]
+    tight = steps("money=2")
+    reads = [r for r in tight if r["test"] and r["test"]["kind"] == "observe" and r["outcome"]["accepted"]]
+    assert len(reads) == 2 and tight[-1]["J"] == 2
+    after = [r for r in tight if r["k"] > reads[-1]["k"] and r["test"]]
+    assert after and all(r["test"]["kind"] == "classify" for r in after)

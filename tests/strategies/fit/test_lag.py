@@ -305,14 +305,16 @@ def test_refusals(episode_logs):
 
 def test_false_alarms_are_left_out_of_the_observation():
     """A false alarm (`?k.0`, no position in the header) in view codes as nothing in view, not as a crash."""
-    log = MemoryLog()
-    run_episode(Episode(load_scenario("lab-1"), "time=20", 0), make_strategy("adaptive-switch"), log=log)
-    episode = parse_rows(log.rows)
-    alarms = [
-        i for i, row in enumerate(episode.steps) if any(t.startswith("?") for t in row.get("visible") or ())
-    ]
-    assert alarms
-    only_alarms = [i for i in alarms if all(t.startswith("?") for t in episode.steps[i]["visible"])]
+    for seed in range(10):  # the first episode with a step that sees false alarms only
+        log = MemoryLog()
+        run_episode(
+            Episode(load_scenario("lab-1"), "time=20", seed), make_strategy("adaptive-switch"), log=log
+        )
+        episode = parse_rows(log.rows)
+        visible = [row.get("visible") or () for row in episode.steps]
+        only_alarms = [i for i, v in enumerate(visible) if v and all(t.startswith("?") for t in v)]
+        if only_alarms:
+            break
     coded = encode_episode(episode)
     none = OBSERVATION_STATES.index("none")
     assert only_alarms and all(coded.observation[i] == none for i in only_alarms)

@@ -18,6 +18,7 @@ from strategies.params import load_params, save_params
 from strategies.planning.planner import PlannerParams
 from strategies.registry import make_strategy
 from strategies.targets import TargetInteraction
+from testkit.stuck import stuck_report
 
 PLANNERS = ["prm", "cells", "prm-explore", "cells-explore"]
 
@@ -93,12 +94,29 @@ def test_labels_are_the_posterior_argmax_and_reads_stay_within_the_budget(name):
     assert sum(map(len, revealed.values())) == 12
 
 
-def test_with_nothing_detected_the_faithful_planner_turns_in_place_and_the_explorer_moves():
+def _turned_rad(steps) -> float:
+    theta = np.array([r["pose"][2] for r in steps])
+    return float(np.abs((np.diff(theta) + np.pi) % (2 * np.pi) - np.pi).sum())
+
+
+@pytest.mark.parametrize("name", ["prm", "cells"])
+def test_with_nothing_detected_the_faithful_planner_turns_once_and_waits(name):
     scenario = _room_scenario()  # under fog (1 m) no target is in view from the start
-    strategy, steps = _run("prm", scenario, "fog", known_map=False, steps=200)
+    strategy, log = make_strategy(name), MemoryLog()
+    run_episode(Episode(scenario, "fog", 1, known_map=False), strategy, log=log, max_steps=300)
+    steps = [r for r in log.rows if r["type"] == "step"]
     assert not strategy.targets_
-    assert {r["mode"] for r in steps} == {"plan-scan"}
+    modes = [r["mode"] for r in steps]
+    assert set(modes) == {"plan-scan", "plan-wait"}
+    first_wait = modes.index("plan-wait")
+    assert set(modes[first_wait:]) == {"plan-wait"}  # one scan, then still for good
+    assert _turned_rad(steps) == pytest.approx(2 * np.pi, abs=0.2)  # a full turn, not more
     assert _distance(steps) == pytest.approx(0.0, abs=1e-9)
+    assert stuck_report(log.rows).problems(idle_by_design=True) == []  # turning once is not spinning
+
+
+def test_with_nothing_detected_the_explorer_moves():
+    scenario = _room_scenario()
     _, steps = _run("prm-explore", scenario, "fog", known_map=False, steps=200)
     assert "plan-explore" in {r["mode"] for r in steps}
     assert _distance(steps) > 2.0
@@ -168,7 +186,7 @@ def test_the_explorer_does_not_stand_or_spin_with_a_target_left(condition):
     left, for the rest of the run with a target unclassified (here: 259 s of 300 from t = 41 s in the
     clear, 166 s under fog). A frontier goal it makes no progress toward is banned; with no frontier
     left it classifies what it has detected (t1, unreachable) or wanders."""
-    from testkit.stuck import NO_PROGRESS_S, stuck_report
+    from testkit.stuck import NO_PROGRESS_S
 
     log = MemoryLog()
     run_episode(
